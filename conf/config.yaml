@@ -1,0 +1,35 @@
+# evpipe root config: one group per concern. Experiments (`+experiment=...`) are small
+# `# @package _global_` overrides on top of this.
+defaults:
+  - vehicle: default
+  - cell: a123_amp20
+  - battery: ideal
+  - inverter: default
+  - motor: pmsm_foc
+  - transmission: default
+  - controller: pid
+  - scenario: nedc                          # driving cycles to run (one or a list)
+  - performance: [acceleration, max_speed]  # performance tests to run (one or a list)
+  - design: paper_default                   # design point(s) for mode=simulate
+  - sim: default
+  - db: duckdb
+  - problem: paper                          # variables, objectives, constraints
+  - optimizer: nsga2
+  - decision: [min_battery_mass, min_gear_ratio, knee, weighted_sum, topsis, lexicographic]
+  - evaluator: serial
+  - _self_
+
+name: default          # experiment name recorded in the database and used for output folders
+mode: simulate         # simulate: evaluate design.points | optimize: run the study in problem/optimizer
+seed: 0
+resume: null           # optimise only: a run_id or `latest` to continue an interrupted study
+report: true           # write a report under reports/<name>/<run_id>/ at the end of a study
+
+hydra:
+  run:
+    dir: runs/${name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: runs/multirun/${name}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,3 @@
+hwfet:
+  kind: cycle
+  cycle: hwfet

@@ -1,0 +1,3 @@
+nedc:
+  kind: cycle
+  cycle: nedc

@@ -1,0 +1,3 @@
+udds:
+  kind: cycle
+  cycle: udds

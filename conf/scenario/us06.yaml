@@ -1,0 +1,3 @@
+us06:
+  kind: cycle
+  cycle: us06

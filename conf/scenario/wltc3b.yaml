@@ -1,0 +1,3 @@
+wltc3b:
+  kind: cycle
+  cycle: wltc3b

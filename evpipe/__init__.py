@@ -1,0 +1,7 @@
+"""evpipe: preliminary design of electric vehicles (simulate, optimise, store, report)."""
+
+__version__ = "0.1.0"
+
+from evpipe.sim.api import SimResult, model_hash, simulate, validate  # noqa: E402
+
+__all__ = ["SimResult", "__version__", "model_hash", "simulate", "validate"]

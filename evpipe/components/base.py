@@ -1,0 +1,58 @@
+"""Parameter declaration and validation shared by every component."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range or unknown; the message is one line."""
+
+
+def param(default: float, low: float, high: float, unit: str, doc: str, integer: bool = False):
+    """A numeric parameter with its unit, allowed closed range and one-line doc."""
+    meta = {"low": low, "high": high, "unit": unit, "doc": doc, "integer": integer}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def numeric_fields(cls) -> list[dataclasses.Field]:
+    """The fields of a component that carry a numeric range (the kernel's parameters)."""
+    return [f for f in dataclasses.fields(cls) if "low" in f.metadata]
+
+
+def check_value(key: str, value: Any, meta: Mapping) -> float:
+    """Return `value` as float if it lies in the declared range, else raise a one-line error."""
+    kind = "an integer" if meta["integer"] else "a number"
+    allowed = f"must be {kind} in [{meta['low']:g}, {meta['high']:g}] {meta['unit']}".rstrip()
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{key}={value!r}: {allowed}")
+    if meta["integer"] and float(value) != int(value):
+        raise ConfigError(f"{key}={value!r}: {allowed}")
+    if not math.isfinite(value) or not meta["low"] <= value <= meta["high"]:
+        raise ConfigError(f"{key}={value!r}: {allowed}")
+    return float(value)
+
+
+def build_component(cls, section: str, values: Mapping):
+    """Instantiate `cls` from a config mapping, validating every key and range."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{section}.{unknown[0]}: unknown parameter; allowed: {', '.join(sorted(fields))}"
+        )
+    kwargs = {}
+    for name, value in values.items():
+        meta = fields[name].metadata
+        if "low" in meta:
+            value = check_value(f"{section}.{name}", value, meta)
+            value = int(value) if meta["integer"] else value
+        kwargs[name] = value
+    obj = cls(**kwargs)
+    check = getattr(obj, "check", None)
+    if check is not None:
+        check(section)
+    return obj

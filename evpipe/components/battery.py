@@ -1,0 +1,57 @@
+"""The pack: Ns series x Np parallel cells, SoC by coulomb counting (eq. 1), Vb = Ns OCV(SoC)."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from evpipe.components.base import param
+
+
+@dataclass(frozen=True)
+class Battery:
+    """Pack topology and state; `internal_resistance_ohm` = 0 is the paper's ideal source."""
+
+    n_series: int = param(80, 1, 100, "", "cells in series N_s", integer=True)
+    n_parallel: int = param(5, 1, 10, "", "parallel strings N_p", integer=True)
+    soc_init: float = param(0.8, 0.05, 1.0, "", "initial state of charge SoC_int")
+    internal_resistance_ohm: float = param(0.0, 0.0, 0.1, "ohm", "DC resistance of one cell")
+
+
+@njit(cache=True)
+def open_circuit_v(soc, n_series, soc_points, ocv_v):
+    """Pack open-circuit voltage from the cell table [V]."""
+    return n_series * np.interp(soc, soc_points, ocv_v)
+
+
+@njit(cache=True)
+def discharge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_max_a, v_cell_min_v):
+    """Largest pack current: the per-cell limit, and the cut-off voltage through the resistance."""
+    i_max = n_parallel * i_cell_max_a
+    r_pack = n_series * r_cell_ohm / n_parallel
+    if r_pack > 0.0:
+        i_max = min(i_max, max(voc_v - n_series * v_cell_min_v, 0.0) / r_pack)
+    return i_max
+
+
+@njit(cache=True)
+def charge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_chg_a, v_cell_max_v):
+    """Largest charging current magnitude: per-cell limit and charge cut-off voltage."""
+    i_max = n_parallel * i_cell_chg_a
+    r_pack = n_series * r_cell_ohm / n_parallel
+    if r_pack > 0.0:
+        i_max = min(i_max, max(n_series * v_cell_max_v - voc_v, 0.0) / r_pack)
+    return i_max
+
+
+@njit(cache=True)
+def current_for_power_a(power_w, voc_v, r_pack_ohm):
+    """Pack current delivering terminal power P = (Voc - I R) I; NaN when beyond the battery."""
+    if r_pack_ohm <= 0.0:
+        return power_w / voc_v
+    disc = voc_v * voc_v - 4.0 * r_pack_ohm * power_w
+    if disc < 0.0:
+        return math.nan
+    return (voc_v - math.sqrt(disc)) / (2.0 * r_pack_ohm)
+

@@ -1,0 +1,1 @@
+"""Scenarios the vehicle is driven over: regulatory driving cycles and user traces."""

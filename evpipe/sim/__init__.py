@@ -1,0 +1,1 @@
+"""Simulation: parameter packing, the numba kernel and the public `simulate` API."""

@@ -1,0 +1,176 @@
+"""The public simulation API: `simulate(cfg, designs)` -> metrics (and traces) as DataFrames."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from evpipe.components.base import ConfigError, check_value
+from evpipe.scenarios import spec as scenario_spec
+from evpipe.sim import kernel as K
+from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
+
+FAIL_REASONS = {
+    K.FAIL_NONFINITE: "simulation diverged (non-finite speed or state of charge)",
+    K.FAIL_DEPLETED: "battery depleted (state of charge reached 0)",
+    K.FAIL_POWER: "battery cannot deliver the demanded power (beyond its maximum power point)",
+}
+_SIM_SECTIONS = ("vehicle", "cell", "battery", "inverter", "motor", "transmission", "controller",
+                 "scenario", "performance", "sim")
+_DT_META = {"low": 1e-4, "high": 1.0, "unit": "s", "integer": False}
+_TRACE_META = {"low": 1e-4, "high": 60.0, "unit": "s", "integer": False}
+
+
+@dataclass
+class SimResult:
+    """Per-design table, long metrics table and optional long traces table."""
+
+    designs: pd.DataFrame
+    metrics: pd.DataFrame
+    traces: pd.DataFrame | None
+    energy: pd.DataFrame  # per design and scenario: every energy account of the kernel [J]
+
+
+def scenarios(cfg: DictConfig) -> list[scenario_spec.Scenario]:
+    """The validated scenarios of a config: driving cycles then performance tests."""
+    dt = check_value("sim.dt_s", cfg.sim.dt_s, _DT_META)
+    found = []
+    for group in ("scenario", "performance"):
+        for name, entry in (OmegaConf.to_container(cfg[group], resolve=True) or {}).items():
+            found.append(scenario_spec.build(name, entry, dt))
+    names = [s.name for s in found]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"scenario names must be unique across scenario and performance: {names}")
+    if not found:
+        raise ConfigError("scenario: nothing to run; select at least one scenario or performance test")
+    return found
+
+
+def validate(cfg: DictConfig) -> tuple[Model, list[scenario_spec.Scenario]]:
+    """Check every simulation parameter of a config before any simulation runs."""
+    check_value("sim.trace_dt_s", cfg.sim.trace_dt_s, _TRACE_META)
+    return build_model(cfg), scenarios(cfg)
+
+
+def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = False) -> SimResult:
+    """Simulate every design over every configured scenario.
+
+    `designs` has one row per design and one column per varied parameter (aliases ns, np, emf,
+    rg or dotted config paths). One design and a batch containing it give identical numbers.
+    """
+    model, scens = validate(cfg)
+    designs = designs.reset_index(drop=True)
+    params = param_matrix(model, designs)
+    soc_pts, ocv_pts = model.ocv_table
+    codes = np.zeros(len(designs), dtype=np.int64)
+    reasons = np.full(len(designs), None, dtype=object)
+    metric_frames, trace_frames, energy_frames = [], [], []
+    for scen in scens:
+        want_trace = traces is True or (isinstance(traces, list | tuple) and scen.name in traces)
+        stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
+        n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
+        out, scen_codes, tr = K.simulate_batch(
+            params, model.motor_kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
+            scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace, stride)
+        for code in np.unique(scen_codes[scen_codes > 0]):
+            hit = (scen_codes == code) & (codes == 0)
+            reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
+            codes[hit] = code
+        metric_frames.append(_metrics(scen, out, params))
+        energy_frames.append(_energy(scen, out))
+        if want_trace:
+            trace_frames.append(_traces(scen, tr, stride))
+    table = designs.copy()
+    table["battery_mass_kg"] = (params[:, K.NS] * params[:, K.NP] * params[:, K.CELL_KG])
+    table["status"] = np.where(codes == 0, "ok", "failed")
+    table["failure_reason"] = reasons
+    metrics = pd.concat(metric_frames, ignore_index=True)
+    failed = table.index[codes > 0]
+    metrics.loc[metrics["row"].isin(failed), "value"] = np.nan
+    return SimResult(
+        designs=table,
+        metrics=metrics,
+        traces=pd.concat(trace_frames, ignore_index=True) if trace_frames else None,
+        energy=pd.concat(energy_frames, ignore_index=True),
+    )
+
+
+def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) -> pd.DataFrame:
+    """Kernel outputs -> the output contract's metrics for one scenario (km/h, kW at the edge)."""
+    o = {name: out[:, i] for i, name in enumerate(K.OUTPUTS)}
+    dist_km = o["distance_m"] / 1000.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_km = np.where(dist_km > 0, 1.0 / dist_km, np.nan) / 3600.0
+    values = {
+        "distance_km": dist_km,
+        "max_speed_error_kmh": o["max_abs_error_mps"] * 3.6,
+        "rms_speed_error_kmh": np.sqrt(o["sum_sq_error"] / o["n_error"]) * 3.6,
+        "soc_end": o["soc_end"],
+        "soc_drop": params[:, K.SOC0] - o["soc_end"],
+        "energy_wh_per_km": o["e_terminal_j"] * per_km,
+        "wheel_energy_pos_wh_per_km": o["e_wheel_pos_j"] * per_km,
+        "peak_power_kw": o["p_terminal_peak_w"] / 1000.0,
+        "max_speed_kmh": o["v_max_reached_mps"] * 3.6,
+        "v10_kmh": o["v10_mps"] * 3.6,
+        "vmax_kmh": o["v_terminal_mps"] * 3.6,
+        "t_0_100_s": o["t_100kmh_s"],
+    }
+    n = out.shape[0]
+    return pd.concat(
+        [pd.DataFrame({"row": np.arange(n), "scenario": scen.name, "metric": m,
+                       "value": values[m]}) for m in scen.metrics],
+        ignore_index=True,
+    )
+
+
+def _energy(scen: scenario_spec.Scenario, out: np.ndarray) -> pd.DataFrame:
+    frame = pd.DataFrame(out, columns=K.OUTPUTS)
+    frame.insert(0, "scenario", scen.name)
+    frame.insert(0, "row", np.arange(len(out)))
+    return frame
+
+
+def _traces(scen: scenario_spec.Scenario, tr: np.ndarray, stride: int) -> pd.DataFrame:
+    """Long trace table with units at the edge (km/h, kW)."""
+    n, t = tr.shape[:2]
+    ch = {name: tr[:, :, i].ravel() for i, name in enumerate(K.TRACES)}
+    return pd.DataFrame({
+        "row": np.repeat(np.arange(n), t),
+        "scenario": scen.name,
+        "time_s": np.tile(np.arange(t) * stride * scen.dt_s, n),
+        "speed_ref_kmh": ch["speed_ref_mps"] * 3.6,
+        "speed_kmh": ch["speed_mps"] * 3.6,
+        "soc": ch["soc"],
+        "current_a": ch["current_a"],
+        "power_kw": ch["power_w"] / 1000.0,
+        "torque_nm": ch["torque_nm"],
+        "motor_speed_rad_s": ch["motor_speed_rad_s"],
+    }).dropna(subset=["speed_kmh"]).reset_index(drop=True)
+
+
+def _source_digest() -> str:
+    """Digest of the physics source (kernel, components, scenarios): results change with it."""
+    h = hashlib.sha256()
+    for package in ("evpipe.sim", "evpipe.components", "evpipe.scenarios"):
+        for item in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
+            if item.name.endswith(".py"):
+                h.update(item.read_bytes())
+    return h.hexdigest()
+
+
+def model_hash(cfg: DictConfig, variables: list[str] | tuple[str, ...] = tuple(ALIASES)) -> str:
+    """Hash of everything that affects a simulation except the given design variables."""
+    sections = {s: OmegaConf.to_container(cfg[s], resolve=True) for s in _SIM_SECTIONS}
+    sections["sim"] = {k: v for k, v in sections["sim"].items() if k != "trace_dt_s"}
+    for name in variables:
+        section, key = canonical(name).split(".")
+        sections[section].pop(key, None)
+    payload = json.dumps({"config": sections, "source": _source_digest()}, sort_keys=True,
+                         default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]

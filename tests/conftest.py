@@ -1,0 +1,23 @@
+"""Shared test helpers: compose the project's Hydra config like the command line does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+import os
+CONF = Path(os.environ.get("EVPIPE_CONF_TMP", ROOT / "conf"))
+
+
+def compose_cfg(*overrides: str):
+    """The composed root config with command-line style overrides."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+@pytest.fixture
+def cfg_factory():
+    return compose_cfg

@@ -1,0 +1,119 @@
+"""Physics and numerics of the forward simulation (the paper's default and optimum designs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import evpipe
+from evpipe.scenarios import cycles
+from evpipe.sim.kernel import ENERGY_TERMS
+from tests.conftest import compose_cfg
+
+DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
+OPTIMUM = {"ns": 80, "np": 4, "emf": 0.251, "rg": 6.1}
+
+
+def _run(designs, *overrides, traces=False):
+    return evpipe.simulate(compose_cfg(*overrides), pd.DataFrame(designs), traces=traces)
+
+
+def _metric(res, scenario, metric, row=0):
+    m = res.metrics
+    sel = m[(m.row == row) & (m.scenario == scenario) & (m.metric == metric)]
+    return float(sel.value.iloc[0])
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return _run([DEFAULT, OPTIMUM], traces=["nedc"])
+
+
+def test_battery_mass_is_exact(paper):
+    assert paper.designs.battery_mass_kg.tolist() == pytest.approx([198.4, 158.72], abs=1e-9)
+
+
+def test_default_tracks_nedc_within_paper_error(paper):
+    assert _metric(paper, "nedc", "max_speed_error_kmh") <= 2.4
+    assert _metric(paper, "nedc", "distance_km") == pytest.approx(11.013, abs=0.05)
+    assert 0.035 <= _metric(paper, "nedc", "soc_drop") <= 0.070
+
+
+def test_energy_balance_over_nedc(paper):
+    e = paper.energy[paper.energy.scenario == "nedc"]
+    losses = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
+    assert np.allclose(losses, e.e_chemical_j, rtol=0.005)
+    # Every loss is there and positive (an account left out would show as a missing term).
+    assert (e[["e_inverter_j", "e_copper_j", "e_viscous_j", "e_rolling_j", "e_aero_j"]].to_numpy() > 0).all()
+
+
+def test_wheel_energy_matches_the_trace(paper):
+    """The traction energy the motor delivers matches the road load the trace requires."""
+    cyc = cycles.nedc()
+    v = cyc.speed_mps
+    a = np.gradient(v, cyc.time_s)
+    cfg = compose_cfg()
+    m_eff = cfg.vehicle.mass_kg + cfg.motor.inertia_kg_m2 * (DEFAULT["rg"] / 0.28) ** 2
+    force = (m_eff * a + cfg.vehicle.mass_kg * 9.81 * cfg.vehicle.rolling_coefficient
+             + 0.5 * 1.2 * 1.8 * cfg.vehicle.drag_coefficient * v**2)
+    pos_wh_per_km = np.sum(np.maximum(force * v, 0.0)) / 3600 / (cyc.distance_m / 1000)
+    assert _metric(paper, "nedc", "wheel_energy_pos_wh_per_km") == pytest.approx(pos_wh_per_km,
+                                                                                rel=0.05)
+
+
+def test_paper_optimum_is_limited_where_the_paper_says(paper):
+    # Vmax set by the motor speed limit: wmax * rw / Rg.
+    v_wmax_kmh = 726.0 * 0.28 / OPTIMUM["rg"] * 3.6
+    assert _metric(paper, "acceleration", "vmax_kmh", 1) == pytest.approx(v_wmax_kmh, rel=0.01)
+    # Peak battery power in the 250 s test set by the per-cell current limit: Ns Np Imax OCV.
+    assert _metric(paper, "max_speed", "peak_power_kw", 1) == pytest.approx(
+        80 * 4 * 47 * 3.33 / 1000, rel=0.03)
+    assert 55 <= _metric(paper, "acceleration", "v10_kmh", 1) <= 65
+
+
+def test_batch_equals_single():
+    rng = np.random.default_rng(3)
+    batch = pd.DataFrame({"ns": rng.integers(40, 101, 12), "np": rng.integers(2, 11, 12),
+                          "emf": rng.uniform(0.1, 2, 12), "rg": rng.uniform(1, 12, 12)})
+    many = _run(batch)
+    one = _run(batch.iloc[[7]])
+    a = many.metrics[many.metrics.row == 7].value.to_numpy()
+    assert np.array_equal(a, one.metrics.value.to_numpy(), equal_nan=True)
+
+
+def test_dt_convergence():
+    coarse = _run([DEFAULT])
+    fine = _run([DEFAULT], "sim.dt_s=0.01")
+    assert abs(_metric(fine, "acceleration", "v10_kmh") - _metric(coarse, "acceleration",
+                                                                  "v10_kmh")) < 0.2
+    for scenario in ("nedc", "max_speed"):
+        assert abs(_metric(fine, scenario, "soc_end") - _metric(coarse, scenario, "soc_end")) < 1e-3
+
+
+def test_traces_follow_the_reference(paper):
+    tr = paper.traces[(paper.traces.row == 0) & (paper.traces.scenario == "nedc")]
+    assert tr.time_s.iloc[-1] == pytest.approx(1179.0)
+    assert (tr.speed_kmh - tr.speed_ref_kmh).abs().max() < 2.4
+    assert tr.soc.is_monotonic_decreasing is False  # regeneration recharges while braking
+    assert tr.soc.iloc[0] == pytest.approx(0.8)
+
+
+def test_literal_table1_cannot_cruise_at_120():
+    res = _run([DEFAULT], "vehicle=paper_table1_literal")
+    assert _metric(res, "acceleration", "vmax_kmh") < 100
+
+
+def test_phasor_reading_runs_and_is_lossless_in_the_motor():
+    res = _run([OPTIMUM], "motor=pmsm_phasor")
+    assert res.designs.status.iloc[0] == "ok"
+    assert res.energy.e_copper_j.abs().max() < 1e-6
+    assert 50 < _metric(res, "acceleration", "v10_kmh") < 70
+
+
+def test_depleted_battery_is_a_failed_design_with_reason():
+    res = _run([{"ns": 20, "np": 1, "emf": 1.0, "rg": 6.0}], "battery.soc_init=0.05",
+               "scenario=wltc3b")
+    row = res.designs.iloc[0]
+    assert row.status == "failed" and "battery depleted" in row.failure_reason
+    assert res.metrics.value.isna().all()
