@@ -20,6 +20,8 @@ from evpipe.components.base import ConfigError
 
 log = logging.getLogger("evpipe")
 MODES = ("simulate", "optimize")
+#: The config tree lives at the project root, next to the package (editable install).
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 
 
 def design_points(cfg: DictConfig) -> tuple[pd.DataFrame, list[str]]:
@@ -35,9 +37,13 @@ def summary_table(wide: pd.DataFrame, labels: list[str]) -> str:
     """Metrics as rows, designs as columns: readable in a terminal."""
     metric_cols = [c for c in wide.columns if "." in c]
     rows = ["ns", "np", "emf", "rg", "battery_mass_kg", "status", *metric_cols]
-    table = wide[[c for c in rows if c in wide.columns]].T
+    table = wide[[c for c in rows if c in wide.columns]].T.map(_cell)
     table.columns = labels
-    return tabulate(table, headers="keys", floatfmt=".4g")
+    return tabulate(table, headers="keys", colalign=["left"] + ["right"] * len(labels))
+
+
+def _cell(value) -> str:
+    return f"{value:.5g}" if isinstance(value, float) else str(value)
 
 
 def write_outputs(wide: pd.DataFrame, labels: list[str], out_dir: Path) -> None:
@@ -99,7 +105,7 @@ def _output_dir() -> str:
     return HydraConfig.get().runtime.output_dir if HydraConfig.initialized() else "."
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: one-line errors for bad input, exit status 2."""
     try:

@@ -1,27 +1,14 @@
-"""What a run records about itself: experiment, seed, full config, overrides, version, commit."""
+"""What a run records about itself: experiment, seed, full config and Hydra overrides.
+
+The store adds the evpipe version, git commit, host and pid (`evpipe.db.Store.start_run`).
+"""
 
 from __future__ import annotations
 
 import hashlib
-import subprocess
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
-
-from evpipe import __version__
-
-
-def git_commit() -> str | None:
-    """The checkout's commit (with `+dirty` when it has local changes), or None outside git."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
-                             text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=root, capture_output=True, text=True, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return f"{sha}+dirty" if dirty else sha
 
 
 def _hydra_job() -> dict:

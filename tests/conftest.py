@@ -8,8 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parent.parent
-import os
-CONF = Path(os.environ.get("EVPIPE_CONF_TMP", ROOT / "conf"))
+CONF = ROOT / "conf"
 
 
 def compose_cfg(*overrides: str):

@@ -45,7 +45,8 @@ def test_energy_balance_over_nedc(paper):
     losses = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
     assert np.allclose(losses, e.e_chemical_j, rtol=0.005)
     # Every loss is there and positive (an account left out would show as a missing term).
-    assert (e[["e_inverter_j", "e_copper_j", "e_viscous_j", "e_rolling_j", "e_aero_j"]].to_numpy() > 0).all()
+    accounts = ["e_inverter_j", "e_copper_j", "e_viscous_j", "e_rolling_j", "e_aero_j"]
+    assert (e[accounts].to_numpy() > 0).all()
 
 
 def test_wheel_energy_matches_the_trace(paper):

@@ -24,4 +24,7 @@ COMPONENTS = {
     "controller": Controller,
 }
 
-__all__ = ["COMPONENTS", "ConfigError", "build_component", *[c.__name__ for c in COMPONENTS.values()]]
+__all__ = [
+    "COMPONENTS", "ConfigError", "build_component", "Battery", "Cell", "Controller", "Inverter",
+    "Motor", "Transmission", "Vehicle",
+]

@@ -20,9 +20,33 @@ class Battery:
 
 
 @njit(cache=True)
-def open_circuit_v(soc, n_series, soc_points, ocv_v):
-    """Pack open-circuit voltage from the cell table [V]."""
-    return n_series * np.interp(soc, soc_points, ocv_v)
+def ocv_slopes(soc_points, ocv_v):
+    """Slope of each segment of the cell's OCV table [V per unit SoC] (computed once per batch)."""
+    return (ocv_v[1:] - ocv_v[:-1]) / (soc_points[1:] - soc_points[:-1])
+
+
+@njit(cache=True)
+def ocv_segment(soc, soc_points, j):
+    """Index of the table segment holding soc, hunted from a previous index j.
+
+    SoC moves by tiny amounts per step, so the hunt is O(1), unlike a search per call.
+    """
+    last = soc_points.shape[0] - 2
+    while j > 0 and soc < soc_points[j]:
+        j -= 1
+    while j < last and soc >= soc_points[j + 1]:
+        j += 1
+    return j
+
+
+@njit(cache=True)
+def open_circuit_v(soc, n_series, soc_points, ocv_v, slopes, j):
+    """Pack open-circuit voltage [V]: np.interp of the cell table on segment j (clamped ends)."""
+    if soc <= soc_points[0]:
+        return n_series * ocv_v[0]
+    if soc >= soc_points[-1]:
+        return n_series * ocv_v[-1]
+    return n_series * (slopes[j] * (soc - soc_points[j]) + ocv_v[j])
 
 
 @njit(cache=True)

@@ -28,11 +28,12 @@ class Cell:
     ocv_v: tuple = field(default=LFP_OCV_V)
 
     def check(self, section: str) -> None:
-        """The OCV table must be a strictly increasing SoC grid over [0, 1] with one voltage each."""
+        """The OCV table: a strictly increasing SoC grid over [0, 1], one voltage each."""
         soc, ocv = list(self.soc_points), list(self.ocv_v)
         if len(soc) < 2 or len(soc) != len(ocv):
             raise ConfigError(f"{section}.ocv_v: needs one voltage per soc_points entry (>= 2)")
-        if soc[0] != 0.0 or soc[-1] != 1.0 or any(b <= a for a, b in zip(soc, soc[1:])):
+        rising = all(b > a for a, b in zip(soc, soc[1:], strict=False))
+        if soc[0] != 0.0 or soc[-1] != 1.0 or not rising:
             raise ConfigError(f"{section}.soc_points={soc}: must rise strictly from 0.0 to 1.0")
         if any(not 0.5 <= v <= 5.0 for v in ocv):
             raise ConfigError(f"{section}.ocv_v: every voltage must be in [0.5, 5] V")

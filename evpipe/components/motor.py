@@ -16,7 +16,7 @@ from numba import njit
 
 from evpipe.components.base import ConfigError, param
 
-MOTOR_KINDS = {"pmsm_foc": 0, "pmsm_phasor": 1}
+MOTOR_KINDS = {"pmsm_foc": 0, "pmsm_phasor": 1, "pmsm_abc": 2}  # pmsm_abc: evpipe/sim/abc.py
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,8 @@ def _number(name: str, spec: Mapping, key: str) -> float:
     low, high, unit = _RANGES[key]
     meta = {"low": low, "high": high, "unit": unit, "integer": False}
     if key not in spec:
-        raise ConfigError(f"scenario {name}.{key}: missing; must be a number in [{low:g}, {high:g}]")
+        raise ConfigError(
+            f"scenario {name}.{key}: missing; must be a number in [{low:g}, {high:g}] {unit}")
     return check_value(f"scenario {name}.{key}", spec[key], meta)
 
 
@@ -83,7 +84,8 @@ def build(name: str, spec: Mapping, dt_s: float) -> Scenario:
     extra = sorted(set(spec) - _KEYS[kind] - {"kind"})
     if extra:
         allowed = ", ".join(sorted(_KEYS[kind] | {"kind"}))
-        raise ConfigError(f"scenario {name}.{extra[0]}: unknown key for kind {kind}; allowed: {allowed}")
+        raise ConfigError(
+            f"scenario {name}.{extra[0]}: unknown key for kind {kind}; allowed: {allowed}")
     if kind == "cycle":
         cycle = _cycle(name, spec)
         return Scenario(name, kind, _on_grid(cycle.time_s, cycle.speed_mps, dt_s), dt_s)

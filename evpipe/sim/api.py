@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from evpipe.components.base import ConfigError, check_value
 from evpipe.scenarios import spec as scenario_spec
+from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
 from evpipe.sim import kernel as K
 from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
 
@@ -48,7 +49,7 @@ def scenarios(cfg: DictConfig) -> list[scenario_spec.Scenario]:
     if len(set(names)) != len(names):
         raise ConfigError(f"scenario names must be unique across scenario and performance: {names}")
     if not found:
-        raise ConfigError("scenario: nothing to run; select at least one scenario or performance test")
+        raise ConfigError("scenario: nothing to run; select a scenario or a performance test")
     return found
 
 
@@ -75,7 +76,8 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         want_trace = traces is True or (isinstance(traces, list | tuple) and scen.name in traces)
         stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
         n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
-        out, scen_codes, tr = K.simulate_batch(
+        kernel = abc_kernel if model.motor_kind == abc_kernel.KIND_ABC else K  # issue 6
+        out, scen_codes, tr = kernel.simulate_batch(
             params, model.motor_kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
             scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace, stride)
         for code in np.unique(scen_codes[scen_codes > 0]):
