@@ -17,11 +17,19 @@ from tabulate import tabulate
 
 import evpipe
 from evpipe.components.base import ConfigError
+from evpipe.contract import MODES
+from evpipe.db import Store, StoreError
+from evpipe.decision import DecisionError, validate_rules
+from evpipe.evaluate import Evaluator
+from evpipe.problem import Problem
+from evpipe.runinfo import run_record
+from evpipe.scenarios.cycles import CycleError
 
 log = logging.getLogger("evpipe")
-MODES = ("simulate", "optimize")
 #: The config tree lives at the project root, next to the package (editable install).
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+#: Errors in the user's input or environment: shown as one line, exit status 2.
+USER_ERRORS = (ConfigError, CycleError, DecisionError, StoreError)
 
 
 def design_points(cfg: DictConfig) -> tuple[pd.DataFrame, list[str]]:
@@ -60,13 +68,10 @@ def write_outputs(wide: pd.DataFrame, labels: list[str], out_dir: Path) -> None:
 
 def run_simulate(cfg: DictConfig, store, out_dir: Path) -> str:
     """Evaluate the design points, store them, write the contract CSVs and print a table."""
-    from evpipe.evaluate import Evaluator
-    from evpipe.runinfo import run_record
-
     X, labels = design_points(cfg)
     run_id = store.start_run(**run_record(cfg))
     try:
-        wide = Evaluator(cfg, store, run_id)(X)
+        wide = Evaluator(cfg, store, run_id, variables=list(X.columns))(X)
     except BaseException:
         store.finish_run(run_id, "failed")
         raise
@@ -79,12 +84,13 @@ def run_simulate(cfg: DictConfig, store, out_dir: Path) -> str:
 
 def run(cfg: DictConfig) -> str:
     """Validate everything, then dispatch on `mode`. Returns the run_id."""
-    from evpipe.db import Store
-
     if cfg.mode not in MODES:
         raise ConfigError(f"mode={cfg.mode!r}: must be one of {', '.join(MODES)}")
     evpipe.validate(cfg)
-    store = Store(cfg.db.url)
+    Problem.from_cfg(cfg)
+    if cfg.mode == "optimize" and cfg.report:
+        validate_rules(cfg)
+    store = Store.from_config(cfg.db)
     out_dir = Path(_output_dir())
     if cfg.mode == "simulate":
         return run_simulate(cfg, store, out_dir)
@@ -110,15 +116,10 @@ def main(cfg: DictConfig) -> None:
     """Hydra entry point: one-line errors for bad input, exit status 2."""
     try:
         run(cfg)
-    except (ConfigError, ValueError) as exc:
-        if not _is_user_error(exc):
-            raise
+    except USER_ERRORS as exc:
         print(f"evpipe: error: {exc}", file=sys.stderr)
         sys.exit(2)
-
-
-def _is_user_error(exc: Exception) -> bool:
-    """Config, cycle and problem errors are the user's; anything else is a bug to show in full."""
-    from evpipe.scenarios.cycles import CycleError
-
-    return isinstance(exc, ConfigError | CycleError) or type(exc).__name__.endswith("ConfigError")
+    except KeyboardInterrupt:
+        print("evpipe: interrupted; the run is stored as 'interrupted' (resume=<run_id>)",
+              file=sys.stderr)
+        sys.exit(130)

@@ -14,18 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from evpipe.components.base import ConfigError, check_value
+from evpipe.contract import METRICS
 from evpipe.scenarios import cycles
 
 KINDS = ("cycle", "acceleration", "max_speed", "grade")
-CYCLE_METRICS = ("distance_km", "max_speed_error_kmh", "rms_speed_error_kmh", "soc_end",
-                 "soc_drop", "energy_wh_per_km", "wheel_energy_pos_wh_per_km", "peak_power_kw",
-                 "max_speed_kmh")
-METRICS = {
-    "cycle": CYCLE_METRICS,
-    "grade": CYCLE_METRICS,
-    "acceleration": ("v10_kmh", "vmax_kmh", "t_0_100_s"),
-    "max_speed": ("peak_power_kw", "soc_end", "max_speed_kmh"),
-}
 # Allowed keys per kind with their ranges (unit in the name); `cycle`/`path` are strings.
 _RANGES = {
     "duration_s": (1.0, 100000.0, "s"),

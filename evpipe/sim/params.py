@@ -13,15 +13,9 @@ from omegaconf import DictConfig, OmegaConf
 from evpipe.components import COMPONENTS, ConfigError, build_component
 from evpipe.components.base import check_value, numeric_fields
 from evpipe.components.motor import MOTOR_KINDS
+from evpipe.contract import ALIASES
 from evpipe.sim.kernel import PARAMS
 
-#: The paper's design variables, as aliases of the config parameters they set.
-ALIASES = {
-    "ns": "battery.n_series",
-    "np": "battery.n_parallel",
-    "emf": "motor.emf_nm_per_a",
-    "rg": "transmission.gear_ratio",
-}
 _FIELD_META = {
     f"{section}.{f.name}": f.metadata
     for section, cls in COMPONENTS.items()

@@ -1,0 +1,10 @@
+# NSGA-II (pymoo) with SBX crossover and polynomial mutation; integers by rounding repair.
+# The paper gives no population or generation count: see docs/optimisation.md for why these.
+kind: nsga2
+pop_size: 100
+n_gen: 100
+seed: ${seed}
+eliminate_duplicates: true
+crossover: {prob: 0.9, eta: 15}   # pymoo SBX keyword arguments
+mutation: {prob: 1.0, eta: 20}    # pymoo PM keyword arguments (prob_var defaults to 1/n_var)
+checkpoint_dir: runs/checkpoints  # <checkpoint_dir>/<run_id>.pkl after every generation

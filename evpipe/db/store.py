@@ -1,0 +1,617 @@
+"""`Store`: the results database API used by runs, the optimiser, reports and users."""
+
+import datetime as dt
+import json
+import logging
+import math
+import os
+import re
+import secrets
+import socket
+import subprocess
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import sqlalchemy as sa
+
+from evpipe import __version__
+from evpipe.contract import MODES
+from evpipe.db import schema as s
+from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Database, StoreError
+from evpipe.db.guard import check_read_only
+
+log = logging.getLogger(__name__)
+
+DESIGN_KEYS = ("ns", "np", "emf", "rg", "params_json")
+_REQUIRED_DESIGN_COLUMNS = ("ns", "np", "emf", "rg", "model_hash", "status", "battery_mass_kg")
+# besides `params` (dict of the other varied parameters, read by _design_keys)
+_OPTIONAL_DESIGN_COLUMNS = ("failure_reason", "feasible", "constraint_violation", "cached_from")
+_PG_SCHEMA_LOCK_KEY = 0x65767069  # serialises schema creation between PostgreSQL clients
+_PID_START_SLACK_S = 2.0
+_BIND = re.compile(r"(?<![:\w\\]):(\w+)(?!:)")  # SQLAlchemy text() bind syntax
+
+
+class SchemaError(StoreError):
+    """The database was written with another schema version (or is not an evpipe database)."""
+
+
+def utc_now() -> dt.datetime:
+    """Naive UTC timestamp, as stored in TIMESTAMP columns."""
+    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
+
+
+def new_run_id() -> str:
+    """'YYYYmmdd-HHMMSS-xxxxxx': UTC start time plus 24 random bits, sortable by time."""
+    return f"{utc_now():%Y%m%d-%H%M%S}-{secrets.token_hex(3)}"
+
+
+def params_json(params) -> str:
+    """Canonical JSON of the non-alias design variables (sorted keys), '{}' when there are none.
+
+    Canonical so that the evaluation cache can compare it as text.
+    """
+    if params is None or (isinstance(params, float) and math.isnan(params)):
+        return "{}"
+    if isinstance(params, str):
+        params = json.loads(params)
+    if not isinstance(params, Mapping):
+        raise ValueError(f"designs.params must be a dict of dotted path -> value, got {params!r}")
+    clean = {str(k): v.item() if isinstance(v, np.generic) else v for k, v in params.items()}
+    return json.dumps(clean, sort_keys=True, separators=(",", ":"))
+
+
+def _git_commit() -> str | None:
+    """Commit of the evpipe source checkout, if it is one."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _pid_alive(pid: int, started_at: dt.datetime) -> bool:
+    """Whether `pid` on this host is still the process that started a run at `started_at`.
+
+    A zombie counts as dead, and so does a process started after the run (a reused pid).
+    """
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        boot_s = next(
+            int(line.split()[1])
+            for line in Path("/proc/stat").read_text().splitlines()
+            if line.startswith("btime")
+        )
+    except (OSError, StopIteration, IndexError, ValueError):
+        return True
+    start_s = boot_s + int(stat[19]) / os.sysconf("SC_CLK_TCK")
+    run_s = started_at.replace(tzinfo=dt.UTC).timestamp()
+    return stat[0] != "Z" and start_s <= run_s + _PID_START_SLACK_S
+
+
+def _records(frame: pd.DataFrame) -> list[dict]:
+    """Rows as dicts of plain Python values, NA -> None."""
+    obj = frame.astype(object)
+    return obj.where(frame.notna(), None).to_dict("records")
+
+
+def _integers(values: pd.Series, name: str) -> pd.Series:
+    numeric = pd.to_numeric(values, errors="coerce")
+    bad = numeric.isna() | (numeric != numeric.round())
+    if bad.any():
+        raise ValueError(f"designs.{name} must be whole numbers, got {values[bad].iloc[0]!r}")
+    return numeric.astype("int64")
+
+
+def _design_keys(frame: pd.DataFrame) -> pd.DataFrame:
+    """The cache key columns (ns, np, emf, rg, params_json) of a designs/variables frame."""
+    missing = [c for c in ("ns", "np", "emf", "rg") if c not in frame.columns]
+    if missing:
+        raise ValueError(f"designs frame lacks column(s) {missing}; needs ns, np, emf, rg")
+    params = frame["params"] if "params" in frame.columns else pd.Series(None, index=frame.index)
+    return pd.DataFrame(
+        {
+            "ns": _integers(frame["ns"], "ns"),
+            "np": _integers(frame["np"], "np"),
+            "emf": pd.to_numeric(frame["emf"]).astype("float64"),
+            "rg": pd.to_numeric(frame["rg"]).astype("float64"),
+            "params_json": pd.Series(
+                [params_json(p) for p in params], index=frame.index, dtype=object
+            ),
+        },
+        index=frame.index,
+    )
+
+
+def _frame(result: sa.CursorResult, dtypes: Mapping[str, str] | None = None) -> pd.DataFrame:
+    frame = pd.DataFrame(result.fetchall(), columns=list(result.keys()))
+    present = {c: t for c, t in (dtypes or {}).items() if c in frame.columns}
+    return frame.astype(present) if present else frame
+
+
+_DESIGN_DTYPES = {
+    "design_id": "int64",
+    "generation": "Int64",
+    "ns": "int64",
+    "np": "int64",
+    "emf": "float64",
+    "rg": "float64",
+    "battery_mass_kg": "float64",
+    "feasible": "boolean",
+    "constraint_violation": "float64",
+    "cached_from": "Int64",
+}
+_METRIC_DTYPES = {"design_id": "int64", "value": "float64"}
+
+
+class Store:
+    """Results database: runs, designs, metrics, traces, generations, pareto, selections.
+
+    `Store(url)` opens (creating if needed) the database, checks its schema version and marks
+    runs of this host whose process is gone as 'interrupted'. Every method is one transaction on
+    a short-lived connection, so several processes can share one DuckDB file.
+    """
+
+    def __init__(
+        self,
+        url: str = DEFAULT_URL,
+        *,
+        read_only: bool = False,
+        lock_timeout_s: float = DEFAULT_LOCK_TIMEOUT_S,
+    ):
+        self.db = Database(url, read_only=read_only, lock_timeout_s=lock_timeout_s)
+        self.read_only = read_only
+        if read_only and not self.db.exists():
+            raise StoreError(f"no evpipe database at {self.db.label}")
+        with self.db.begin() as conn:
+            self._check_schema(conn)
+            self.interrupted_runs = [] if read_only else self._mark_dead_runs(conn)
+
+    @classmethod
+    def from_config(cls, db_cfg, read_only: bool = False) -> "Store":
+        """Store for the `db` config group (url, lock_timeout_s)."""
+        timeout = db_cfg.get("lock_timeout_s", DEFAULT_LOCK_TIMEOUT_S)
+        return cls(db_cfg.url, read_only=read_only, lock_timeout_s=timeout)
+
+    def close(self) -> None:
+        self.db.dispose()
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # schema ---------------------------------------------------------------------------------
+    def _check_schema(self, conn: sa.Connection) -> None:
+        if self.db.dialect == "postgresql" and not self.read_only:
+            conn.execute(sa.text("SELECT pg_advisory_xact_lock(:k)"), {"k": _PG_SCHEMA_LOCK_KEY})
+        tables = set(
+            conn.execute(
+                sa.text(
+                    "SELECT table_name FROM information_schema.tables "
+                    "WHERE table_schema = current_schema()"
+                )
+            ).scalars()
+        )
+        if s.schema_version.name not in tables:
+            ours = sorted(tables & set(s.metadata.tables) | tables & {s.VIEW_NAME})
+            if ours or self.read_only:
+                raise SchemaError(
+                    f"{self.db.label} is not an evpipe database (no schema_version "
+                    f"table{'; has ' + ', '.join(ours) if ours else ''})"
+                )
+            self._create_schema(conn)
+            return
+        versions = conn.execute(sa.select(s.schema_version.c.version)).scalars().all()
+        if len(versions) != 1:
+            raise SchemaError(
+                f"{self.db.label} has {len(versions)} schema_version rows, expected 1"
+            )
+        found = versions[0]
+        if found > s.SCHEMA_VERSION:
+            raise SchemaError(
+                f"{self.db.label} has schema version {found}, newer than this "
+                f"evpipe {__version__} (version {s.SCHEMA_VERSION}): upgrade evpipe "
+                "or use another db.url"
+            )
+        if found < s.SCHEMA_VERSION:
+            raise SchemaError(
+                f"{self.db.label} has schema version {found}; this evpipe "
+                f"{__version__} needs version {s.SCHEMA_VERSION} and has no "
+                "migration from it: use another db.url"
+            )
+
+    def _create_schema(self, conn: sa.Connection) -> None:
+        s.metadata.create_all(conn, checkfirst=False)
+        conn.execute(sa.text(s.design_metrics_view_sql()))
+        conn.execute(s.schema_version.insert().values(version=s.SCHEMA_VERSION))
+
+    def _mark_dead_runs(self, conn: sa.Connection) -> list[str]:
+        rows = conn.execute(
+            sa.select(s.runs.c.run_id, s.runs.c.pid, s.runs.c.started_at).where(
+                s.runs.c.status == "running", s.runs.c.hostname == socket.gethostname()
+            )
+        ).all()
+        dead = [r.run_id for r in rows if not _pid_alive(r.pid, r.started_at)]
+        if dead:
+            log.warning(
+                "marked %d run(s) interrupted, their process is gone: %s",
+                len(dead),
+                ", ".join(dead),
+            )
+            conn.execute(
+                s.runs.update().where(s.runs.c.run_id.in_(dead)).values(status="interrupted")
+            )
+        return dead
+
+    # runs -----------------------------------------------------------------------------------
+    def start_run(
+        self,
+        *,
+        experiment: str,
+        mode: str,
+        seed: int | None,
+        config_yaml: str,
+        config_hash: str,
+        overrides: Iterable[str] = (),
+        output_dir: str | None = None,
+        sweep_dir: str | None = None,
+        job_num: int | None = None,
+    ) -> str:
+        """Record a new run with status 'running' (this process and host); returns its run_id."""
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if not experiment:
+            raise ValueError("experiment (config key `name`) must be a non-empty string")
+        run_id = new_run_id()
+        row = dict(
+            run_id=run_id,
+            experiment=str(experiment),
+            mode=mode,
+            started_at=utc_now(),
+            status="running",
+            seed=None if seed is None else int(seed),
+            config_yaml=config_yaml,
+            config_hash=config_hash,
+            overrides=json.dumps(list(overrides)),
+            evpipe_version=__version__,
+            git_commit=_git_commit(),
+            hostname=socket.gethostname(),
+            pid=os.getpid(),
+            output_dir=None if output_dir is None else str(output_dir),
+            sweep_dir=None if sweep_dir is None else str(sweep_dir),
+            job_num=None if job_num is None else int(job_num),
+        )
+        with self.db.begin() as conn:
+            conn.execute(s.runs.insert(), row)
+        return run_id
+
+    def resume_run(self, run_id: str) -> None:
+        """Mark an interrupted run as running again, owned by this process and host."""
+        with self.db.begin() as conn:
+            done = conn.execute(
+                s.runs.update()
+                .where(s.runs.c.run_id == run_id)
+                .where(s.runs.c.status.in_(("interrupted", "failed")))
+                .values(status="running", pid=os.getpid(), hostname=socket.gethostname(),
+                        finished_at=None)
+            )
+            if done.rowcount == 0:
+                raise StoreError(f"run {run_id!r}: not found or not interrupted; cannot resume it")
+
+    def finish_run(self, run_id: str, status: str = "finished") -> None:
+        """Set the final status ('finished', 'failed' or 'interrupted') and finish time."""
+        if status not in s.RUN_STATUSES or status == "running":
+            raise ValueError(f"run status must be finished, failed or interrupted, got {status!r}")
+        with self.db.begin() as conn:
+            done = conn.execute(
+                s.runs.update()
+                .where(s.runs.c.run_id == run_id)
+                .values(status=status, finished_at=utc_now())
+            )
+            if done.rowcount == 0:
+                raise StoreError(f"unknown run_id {run_id!r}")
+
+    def run(self, run_id: str) -> dict:
+        """The runs row of `run_id` as a dict."""
+        with self.db.begin() as conn:
+            row = conn.execute(s.runs.select().where(s.runs.c.run_id == run_id)).mappings().first()
+        if row is None:
+            raise StoreError(f"unknown run_id {run_id!r}")
+        return dict(row)
+
+    def latest_run(self, experiment: str | None = None, mode: str | None = None) -> str | None:
+        """run_id of the most recently started run (optionally of one experiment/mode), or None."""
+        query = (
+            sa.select(s.runs.c.run_id)
+            .order_by(s.runs.c.started_at.desc(), s.runs.c.run_id.desc())
+            .limit(1)
+        )
+        if experiment is not None:
+            query = query.where(s.runs.c.experiment == experiment)
+        if mode is not None:
+            query = query.where(s.runs.c.mode == mode)
+        with self.db.begin() as conn:
+            return conn.execute(query).scalar()
+
+    # designs and metrics --------------------------------------------------------------------
+    def write_designs(
+        self,
+        run_id: str,
+        designs_wide: pd.DataFrame,
+        metrics_long: pd.DataFrame,
+        generation: int | None = None,
+    ) -> list[int]:
+        """Store one batch of evaluated designs and their metrics in one transaction.
+
+        `metrics_long.row` is the positional index into `designs_wide`; NaN values are not
+        stored. Returns the new design_ids in row order.
+        """
+        rows = self._design_rows(designs_wide)
+        values = self._metric_rows(metrics_long, len(rows))
+        if not rows:
+            return []
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            ids = sorted(
+                conn.execute(
+                    sa.text(
+                        f"SELECT nextval('{s.design_id_seq.name}') "
+                        f"FROM generate_series(1, {len(rows)})"
+                    )
+                ).scalars()
+            )
+            for design_id, row in zip(ids, rows, strict=True):
+                row.update(design_id=design_id, run_id=run_id, generation=generation)
+            conn.execute(s.designs.insert(), rows)
+            metric_rows = [
+                dict(design_id=ids[r], scenario=sc, metric=m, value=v) for r, sc, m, v in values
+            ]
+            if metric_rows:
+                conn.execute(s.metrics.insert(), metric_rows)
+        return [int(i) for i in ids]
+
+    def _design_rows(self, frame: pd.DataFrame) -> list[dict]:
+        missing = [c for c in _REQUIRED_DESIGN_COLUMNS if c not in frame.columns]
+        if missing:
+            raise ValueError(
+                f"designs_wide lacks column(s) {missing}; required: "
+                f"{', '.join(_REQUIRED_DESIGN_COLUMNS)}"
+            )
+        frame = frame.reset_index(drop=True)
+        out = _design_keys(frame)
+        for col in _OPTIONAL_DESIGN_COLUMNS:
+            out[col] = frame[col] if col in frame.columns else None
+        out["model_hash"] = frame["model_hash"].astype(str)
+        out["status"] = frame["status"]
+        out["battery_mass_kg"] = pd.to_numeric(frame["battery_mass_kg"]).astype("float64")
+        bad = ~out["status"].isin(s.DESIGN_STATUSES)
+        if bad.any():
+            raise ValueError(
+                f"designs.status must be ok or failed, got {out['status'][bad].iloc[0]!r}"
+            )
+        failed = out["status"] == "failed"
+        reason = out["failure_reason"].astype(object)
+        if (failed & (reason.isna() | (reason == ""))).any():
+            raise ValueError("designs.failure_reason is required for every failed design")
+        feasible = out["feasible"].astype("boolean")
+        if (failed & feasible.fillna(False)).any():
+            raise ValueError("designs.feasible must be false for failed designs")
+        out["feasible"] = feasible.where(~failed, False)
+        return _records(out)
+
+    @staticmethod
+    def _metric_rows(frame: pd.DataFrame, n_designs: int) -> list[tuple]:
+        missing = [c for c in ("row", "scenario", "metric", "value") if c not in frame.columns]
+        if missing:
+            raise ValueError(
+                f"metrics_long lacks column(s) {missing}; needs row, scenario, metric, value"
+            )
+        frame = frame[pd.to_numeric(frame["value"]).notna()]
+        row = frame["row"].astype("int64")
+        if len(row) and (row.min() < 0 or row.max() >= n_designs):
+            raise ValueError(f"metrics_long.row must index designs_wide (0..{n_designs - 1})")
+        return list(
+            zip(
+                row.tolist(),
+                frame["scenario"].astype(str),
+                frame["metric"].astype(str),
+                pd.to_numeric(frame["value"]).astype("float64").tolist(),
+                strict=True,
+            )
+        )
+
+    def _require_run(self, conn: sa.Connection, run_id: str) -> None:
+        found = conn.execute(sa.select(s.runs.c.run_id).where(s.runs.c.run_id == run_id)).first()
+        if found is None:
+            raise StoreError(f"unknown run_id {run_id!r}: call start_run first")
+
+    def cached(self, model_hash: str, variables_df: pd.DataFrame) -> pd.DataFrame:
+        """Earlier evaluations of the same designs under the same model, for the cache.
+
+        Matches ns, np, emf, rg, params_json (from a `params` column) and model_hash exactly.
+        Returns a frame on variables_df's index with design_id (Int64, NA when never evaluated),
+        status, failure_reason and battery_mass_kg; an ok match wins over a failed one, then the
+        lowest design_id.
+        """
+        keys = _design_keys(variables_df)
+        cols = [
+            s.designs.c[c]
+            for c in (*DESIGN_KEYS, "design_id", "status", "failure_reason", "battery_mass_kg")
+        ]
+        query = (
+            sa.select(*cols)
+            .where(
+                s.designs.c.model_hash == model_hash,
+                s.designs.c.ns.in_(sorted(set(keys["ns"].tolist()))),
+            )
+            .order_by(sa.case((s.designs.c.status == "ok", 0), else_=1), s.designs.c.design_id)
+        )
+        with self.db.begin() as conn:
+            found = _frame(conn.execute(query), _DESIGN_DTYPES)
+        found = found.drop_duplicates(list(DESIGN_KEYS), keep="first")
+        merged = keys.reset_index(drop=True).merge(found, on=list(DESIGN_KEYS), how="left")
+        out = merged[["design_id", "status", "failure_reason", "battery_mass_kg"]].copy()
+        out["design_id"] = out["design_id"].astype("Int64")
+        out.index = variables_df.index
+        return out
+
+    def metrics_for(self, design_ids: Iterable[int]) -> pd.DataFrame:
+        """Long metrics (design_id, scenario, metric, value) of the given designs."""
+        ids = sorted({int(i) for i in design_ids})
+        query = (
+            sa.select(s.metrics)
+            .where(s.metrics.c.design_id.in_(ids))
+            .order_by(s.metrics.c.design_id, s.metrics.c.scenario, s.metrics.c.metric)
+        )
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), _METRIC_DTYPES)
+
+    def designs(self, run_id: str | None = None) -> pd.DataFrame:
+        """designs rows (of one run, or all), ordered by design_id."""
+        query = s.designs.select().order_by(s.designs.c.design_id)
+        if run_id is not None:
+            query = query.where(s.designs.c.run_id == run_id)
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), _DESIGN_DTYPES)
+
+    def metrics(self, run_id: str | None = None, wide: bool = False) -> pd.DataFrame:
+        """Metrics in long form, or wide: one row per design, `<scenario>.<metric>` columns."""
+        query = (
+            sa.select(s.metrics)
+            .join(s.designs, s.designs.c.design_id == s.metrics.c.design_id)
+            .order_by(s.metrics.c.design_id, s.metrics.c.scenario, s.metrics.c.metric)
+        )
+        ids_query = sa.select(s.designs.c.design_id).order_by(s.designs.c.design_id)
+        if run_id is not None:
+            query = query.where(s.designs.c.run_id == run_id)
+            ids_query = ids_query.where(s.designs.c.run_id == run_id)
+        with self.db.begin() as conn:
+            long = _frame(conn.execute(query), _METRIC_DTYPES)
+            ids = conn.execute(ids_query).scalars().all()
+        if not wide:
+            return long
+        long = long.assign(column=long["scenario"] + "." + long["metric"])
+        table = long.pivot(index="design_id", columns="column", values="value")
+        table = table.reindex(pd.Index(ids, name="design_id", dtype="int64"))
+        return table.rename_axis(columns=None).reset_index()
+
+    # optimiser / report tables --------------------------------------------------------------
+    def write_generation(
+        self,
+        run_id: str,
+        generation: int,
+        n_evals: int,
+        n_new: int,
+        n_feasible: int,
+        hypervolume: float | None = None,
+    ) -> None:
+        """One generations row: evaluations so far, new (not cached) ones, feasible count, HV."""
+        hv = None if hypervolume is None or math.isnan(hypervolume) else float(hypervolume)
+        row = dict(
+            run_id=run_id,
+            generation=int(generation),
+            n_evals=int(n_evals),
+            n_new=int(n_new),
+            n_feasible=int(n_feasible),
+            hypervolume=hv,
+            recorded_at=utc_now(),
+        )
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            conn.execute(s.generations.insert(), row)
+
+    def write_pareto(self, run_id: str, design_ids: Iterable[int]) -> None:
+        """Set the run's Pareto front (replacing a previously written one)."""
+        rows = [dict(run_id=run_id, design_id=int(i)) for i in design_ids]
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            conn.execute(s.pareto.delete().where(s.pareto.c.run_id == run_id))
+            if rows:
+                conn.execute(s.pareto.insert(), rows)
+
+    def write_selections(self, run_id: str, rows) -> None:
+        """Record decision-rule picks: rows (DataFrame or dicts) of rule, design_id, rank.
+
+        Replaces earlier selections of the same run and rules.
+        """
+        frame = pd.DataFrame(list(rows) if not isinstance(rows, pd.DataFrame) else rows)
+        missing = [c for c in ("rule", "design_id", "rank") if c not in frame.columns]
+        if missing:
+            raise ValueError(f"selections lack column(s) {missing}; need rule, design_id, rank")
+        records = [
+            dict(run_id=run_id, rule=str(r), design_id=int(d), rank=int(k))
+            for r, d, k in zip(frame["rule"], frame["design_id"], frame["rank"], strict=True)
+        ]
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            rules = sorted({r["rule"] for r in records})
+            conn.execute(
+                s.selections.delete().where(
+                    s.selections.c.run_id == run_id, s.selections.c.rule.in_(rules)
+                )
+            )
+            if records:
+                conn.execute(s.selections.insert(), records)
+
+    def write_traces(self, design_id: int, traces_df: pd.DataFrame) -> None:
+        """Store a design's time series (replacing earlier traces of the same scenarios)."""
+        needed = ("scenario", *s.TRACE_COLUMNS)
+        missing = [c for c in needed if c not in traces_df.columns]
+        if missing:
+            raise ValueError(f"traces lack column(s) {missing}; need {', '.join(needed)}")
+        frame = traces_df[list(needed)].copy()
+        frame[list(s.TRACE_COLUMNS)] = frame[list(s.TRACE_COLUMNS)].astype("float64")
+        rows = _records(frame.assign(design_id=int(design_id)))
+        with self.db.begin() as conn:
+            scenarios = sorted(set(frame["scenario"].astype(str)))
+            conn.execute(
+                s.traces.delete().where(
+                    s.traces.c.design_id == int(design_id), s.traces.c.scenario.in_(scenarios)
+                )
+            )
+            if rows:
+                conn.execute(s.traces.insert(), rows)
+
+    def traces(self, design_id: int, scenario: str | None = None) -> pd.DataFrame:
+        """Stored time series of one design (optionally one scenario), in time order."""
+        query = (
+            s.traces.select()
+            .where(s.traces.c.design_id == int(design_id))
+            .order_by(s.traces.c.scenario, s.traces.c.time_s)
+        )
+        if scenario is not None:
+            query = query.where(s.traces.c.scenario == scenario)
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), {c: "float64" for c in s.TRACE_COLUMNS})
+
+    # SQL ------------------------------------------------------------------------------------
+    def read_sql(self, sql: str, params: Mapping | None = None) -> pd.DataFrame:
+        """Run one SQL statement and return its rows. `params` bind `:name` placeholders.
+
+        On a read-only Store only a single SELECT query is accepted (ReadOnlyError otherwise).
+        """
+        if self.read_only:
+            check_read_only(sql)
+        with self.db.begin() as conn:
+            if params is None:  # literal SQL: keep `:word` as written instead of a bind
+                sql = _BIND.sub(r"\\:\1", sql)
+            result = conn.execute(sa.text(sql), dict(params or {}))
+            if not result.returns_rows:
+                return pd.DataFrame()
+            return _frame(result)

@@ -1,0 +1,101 @@
+"""Objectives, candidate matrices and the deterministic ordering every rule shares."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+SENSES = ("min", "max")
+#: Scores closer than this count as a tie (then the tie-break applies).
+SCORE_TIE = 1e-12
+
+
+class DecisionError(ValueError):
+    """A decision rule or filter is declared wrongly; the message is one line."""
+
+
+class NoCandidates(LookupError):
+    """No design is left for a rule to choose from (one-line message, meant to be recorded)."""
+
+
+@dataclass(frozen=True)
+class Objective:
+    """One objective: a wide-column key (`<scenario>.<metric>` or a bare name) and its sense."""
+
+    key: str
+    sense: str
+
+    @property
+    def sign(self) -> float:
+        """+1 for min, -1 for max: multiplying by it turns every objective into a minimisation."""
+        return 1.0 if self.sense == "min" else -1.0
+
+
+def objective_key(entry: Mapping) -> str:
+    """The wide-column key of an objective/constraint entry ({key} or {scenario, metric})."""
+    if entry.get("key"):
+        return str(entry["key"])
+    if entry.get("scenario") and entry.get("metric"):
+        return f"{entry['scenario']}.{entry['metric']}"
+    if entry.get("metric"):
+        return str(entry["metric"])
+    raise DecisionError(f"objective {dict(entry)!r}: needs 'key' or 'scenario' and 'metric'")
+
+
+def parse_objectives(entries: Iterable) -> list[Objective]:
+    """Objectives from config entries ({key, sense} or {scenario, metric, sense}) or Objectives."""
+    out = []
+    for entry in entries:
+        if isinstance(entry, Objective):
+            out.append(entry)
+            continue
+        key, sense = objective_key(entry), str(entry.get("sense", "min"))
+        check_sense(f"objective {key}", sense)
+        out.append(Objective(key, sense))
+    if not out:
+        raise DecisionError("objectives: empty; declare at least one {key, sense}")
+    return out
+
+
+def check_sense(where: str, sense: str) -> float:
+    """The sign of `sense`, or a one-line error naming `where`."""
+    if sense not in SENSES:
+        raise DecisionError(f"{where}: sense={sense!r}; allowed: min, max")
+    return 1.0 if sense == "min" else -1.0
+
+
+def column(cands: pd.DataFrame, key: str, where: str) -> np.ndarray:
+    """Column `key` of the candidates as floats; a one-line error if it is missing or NaN."""
+    if key not in cands.columns:
+        raise DecisionError(f"{where}: unknown key {key!r}; available: {', '.join(cands.columns)}")
+    values = pd.to_numeric(cands[key], errors="coerce").to_numpy(dtype=float)
+    if np.isnan(values).any():
+        raise DecisionError(f"{where}: {key!r} has NaN values; drop failed designs first")
+    return values
+
+
+def minimised(cands: pd.DataFrame, objectives: Sequence[Objective]) -> np.ndarray:
+    """The n x m matrix of objectives, each multiplied by its sign so lower is always better."""
+    if cands.empty:
+        raise NoCandidates("no candidate designs")
+    cols = [o.sign * column(cands, o.key, "objective") for o in objectives]
+    return np.column_stack(cols)
+
+
+def normalised(f: np.ndarray) -> np.ndarray:
+    """Scale each column to [0, 1] over the candidates; a constant column becomes 0."""
+    low, span = f.min(axis=0), np.ptp(f, axis=0)
+    return np.divide(f - low, span, out=np.zeros_like(f), where=span > 0)
+
+
+def ranked(cands: pd.DataFrame, f: np.ndarray, primary: np.ndarray, score: np.ndarray):
+    """Candidates ordered by `primary` (lower first), then each objective in declared order
+    (already minimised in `f`), then lowest design_id. Returns DataFrame(design_id, score)."""
+    ids = cands["design_id"].to_numpy()
+    tied = np.round(np.asarray(primary, dtype=float) / SCORE_TIE) * SCORE_TIE
+    keys = [ids, *[f[:, j] for j in reversed(range(f.shape[1]))], tied]
+    order = np.lexsort(keys)
+    return pd.DataFrame({"design_id": ids[order], "score": np.asarray(score, dtype=float)[order]})

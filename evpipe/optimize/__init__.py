@@ -1,0 +1,179 @@
+"""mode=optimize: run (or resume) the study declared in `cfg.problem` with `cfg.optimizer`.
+
+`main(cfg, store) -> run_id` starts a run (or continues `cfg.resume`: a run_id or `latest`),
+runs the generations (each one batch evaluation, stored with its statistics and checkpointed),
+marks the final non-dominated feasible set in `pareto`, prints a Table-2-style summary and
+finishes the run ('finished', or 'interrupted' / 'failed' when stopped).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+import evpipe
+from evpipe.components.base import ConfigError
+from evpipe.evaluate import Evaluator, make_backend
+from evpipe.optimize.algorithms import EVProblem, make_algorithm
+from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
+from evpipe.optimize.summary import format_table, pareto_table
+from evpipe.problem import Problem
+from evpipe.runinfo import run_record
+
+log = logging.getLogger(__name__)
+
+__all__ = ["main", "checkpoint_path"]
+
+
+def checkpoint_path(cfg: DictConfig, run_id: str) -> Path:
+    """Where the run's checkpoint lives: `<optimizer.checkpoint_dir>/<run_id>.pkl`."""
+    return Path(cfg.optimizer.checkpoint_dir) / f"{run_id}.pkl"
+
+
+def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) -> str:
+    """Run or resume the study; `callback(generation)` is called after each checkpoint."""
+    problem = Problem.from_cfg(cfg)
+    fingerprint = _fingerprint(cfg, evpipe.model_hash(cfg, problem.names))
+    backend = make_backend(cfg)
+    if cfg.get("resume"):
+        run_id = _resolve_resume(cfg, store)
+        state = _load_state(cfg, run_id, fingerprint)
+        store.resume_run(run_id)
+    else:
+        state = _new_state(cfg, problem, fingerprint)
+        run_id = store.start_run(**run_record(cfg))
+    try:
+        evaluator = Evaluator(cfg, store, run_id, problem, backend)
+        stored = _stored_generations(store, run_id)
+        state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
+        run_generations(
+            state, problem, store, run_id, checkpoint_path(cfg, run_id), stored["stats"], callback
+        )
+        _finish(state, problem, store, run_id)
+    except KeyboardInterrupt:
+        log.warning("run %s interrupted; continue it with resume=%s", run_id, run_id)
+        store.finish_run(run_id, "interrupted")
+        raise
+    except Exception as exc:
+        log.error("run %s failed: %s", run_id, exc)
+        store.finish_run(run_id, "failed")
+        raise
+    store.finish_run(run_id, "finished")
+    checkpoint_path(cfg, run_id).unlink(missing_ok=True)  # a finished run cannot be resumed
+    return run_id
+
+
+def _fingerprint(cfg: DictConfig, model_hash: str) -> str:
+    """What must not change between an interrupted run and its resumption."""
+    optimizer = OmegaConf.to_container(cfg.optimizer, resolve=True)
+    optimizer.pop("checkpoint_dir", None)
+    text = OmegaConf.to_yaml(
+        OmegaConf.create(
+            {"problem": cfg.problem, "optimizer": optimizer, "model_hash": model_hash}
+        ),
+        resolve=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _new_state(cfg: DictConfig, problem: Problem, fingerprint: str) -> StudyState:
+    algorithm, n_gen = make_algorithm(cfg.optimizer, problem)
+    algorithm.setup(EVProblem(problem), termination=("n_gen", n_gen), verbose=False)
+    return StudyState(fingerprint=fingerprint, algorithm=algorithm, n_gen=n_gen)
+
+
+def _resolve_resume(cfg: DictConfig, store) -> str:
+    """The run to continue: `resume=<run_id>` or the latest optimize run of this experiment."""
+    if cfg.resume == "latest":
+        run_id = store.latest_run(experiment=cfg.name, mode="optimize")
+        if run_id is None:
+            raise ConfigError(f"resume=latest: no optimize run of experiment {cfg.name!r} stored")
+    else:
+        run_id = str(cfg.resume)
+    run = store.run(run_id)
+    if run["status"] == "finished":
+        raise ConfigError(f"resume={run_id}: the run is already finished")
+    if run["status"] == "running":  # opening the store marked it interrupted if its process died
+        raise ConfigError(
+            f"resume={run_id}: the run is still running (pid {run['pid']} on {run['hostname']})"
+        )
+    return run_id
+
+
+def _load_state(cfg: DictConfig, run_id: str, fingerprint: str) -> StudyState:
+    path = checkpoint_path(cfg, run_id)
+    if not path.exists():
+        raise ConfigError(f"resume={run_id}: no checkpoint at {path} (optimizer.checkpoint_dir)")
+    state = load_checkpoint(path)
+    if state.fingerprint != fingerprint:
+        raise ConfigError(
+            f"resume={run_id}: problem, optimizer or model differ from the interrupted run; "
+            "resume with the same config"
+        )
+    log.info("resuming run %s after generation %d of %d", run_id, state.generation, state.n_gen)
+    return state
+
+
+def _stored_generations(store, run_id: str) -> dict[str, set[int]]:
+    """Generations of the run that already have designs / statistics in the database."""
+    params = {"run_id": run_id}
+    designs = store.read_sql(
+        "SELECT DISTINCT generation FROM designs WHERE run_id = :run_id", params
+    )
+    stats = store.read_sql(
+        "SELECT DISTINCT generation FROM generations WHERE run_id = :run_id", params
+    )
+    return {
+        "designs": {int(g) for g in designs["generation"].dropna()},
+        "stats": {int(g) for g in stats["generation"].dropna()},
+    }
+
+
+def _batch(evaluator: Evaluator, stored: set[int], done: int):
+    """Evaluate a generation, or read it back when an interrupted attempt already stored it."""
+
+    def batch(X, generation):
+        if generation in stored and generation > done:
+            wide = evaluator.stored(generation)
+            expected = evaluator.designs(X)
+            if not np.array_equal(
+                wide[evaluator.variables].to_numpy(float), expected.to_numpy(float)
+            ):
+                raise RuntimeError(
+                    f"generation {generation}: stored designs differ from the resumed algorithm's"
+                )
+            log.info(
+                "generation %d read back from the database (stored before the stop)", generation
+            )
+            return wide
+        return evaluator(X, generation)
+
+    return batch
+
+
+def _finish(state: StudyState, problem: Problem, store, run_id: str) -> None:
+    """Store the Pareto set and print the summary."""
+    pareto = state.archive
+    feasible = bool(pareto["feasible"].all())
+    if not feasible:
+        log.warning(
+            "no feasible design in run %s: pareto holds the least infeasible design %d (cv %.3g)",
+            run_id,
+            int(pareto["design_id"].iloc[0]),
+            float(pareto["constraint_violation"].iloc[0]),
+        )
+    store.write_pareto(run_id, [int(i) for i in pareto["design_id"]])
+    table = pareto_table(problem, pareto)
+    print(format_table(table, feasible))
+    log.info(
+        "run %s: %d evaluations over %d generations, %d Pareto designs",
+        run_id,
+        state.n_evals,
+        state.generation,
+        len(pareto),
+    )

@@ -1,0 +1,193 @@
+"""pymoo side of a study: the vectorised Problem, the integer repair and the algorithms.
+
+`make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (nsga2, nsga3,
+ctaea, random, grid) and returns it with the number of generations it runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+from pymoo.algorithms.moo.ctaea import CTAEA
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.algorithms.moo.nsga3 import NSGA3
+from pymoo.core.algorithm import Algorithm
+from pymoo.core.population import Population
+from pymoo.core.problem import Problem as PymooProblem
+from pymoo.core.repair import Repair
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.operators.sampling.rnd import FloatRandomSampling
+from pymoo.util.optimum import filter_optimum
+from pymoo.util.ref_dirs import get_reference_directions
+
+from evpipe.components.base import ConfigError
+from evpipe.problem import Problem
+
+MAX_GRID_POINTS = 1_000_000
+# batch(X, generation) -> wide results, one row per row of X
+Batch = Callable[[pd.DataFrame, int], pd.DataFrame]
+
+
+class EVProblem(PymooProblem):
+    """Vectorised pymoo Problem: a whole population is one `batch` call (one simulate + write).
+
+    `batch` (which holds the database) is attached at run time and left out of checkpoints.
+    """
+
+    def __init__(self, problem: Problem):
+        super().__init__(
+            n_var=len(problem.variables),
+            n_obj=len(problem.objective_specs),
+            n_ieq_constr=len(problem.constraint_names),
+            xl=np.array([v.low for v in problem.variables]),
+            xu=np.array([v.high for v in problem.variables]),
+            requires_kwargs=True,
+            exclude_from_serialization=["batch", "last"],
+        )
+        self.study = problem
+        self.batch: Batch | None = None
+        self.last: pd.DataFrame | None = None
+
+    def _evaluate(self, X, out, *args, generation=None, **kwargs):
+        wide = self.batch(pd.DataFrame(X, columns=self.study.names), generation)
+        out["F"] = self.study.objectives(wide)
+        out["G"] = self.study.constraints(wide)
+        self.last = wide
+
+
+class IntegerRepair(Repair):
+    """Round only the integer variables to the nearest integer inside their bounds."""
+
+    def __init__(self, indices: list[int]):
+        super().__init__()
+        self.indices = list(indices)
+
+    def _do(self, problem, X, **kwargs):
+        if not self.indices:
+            return X
+        X = np.array(X, dtype=float)
+        i = self.indices
+        X[:, i] = np.clip(np.rint(X[:, i]), problem.xl[i], problem.xu[i])
+        return X
+
+
+class _Archiving(Algorithm):
+    """Base of the sampling algorithms: the population is the running non-dominated set."""
+
+    def _initialize_infill(self):
+        return self._infill()
+
+    def _initialize_advance(self, infills=None, **kwargs):
+        self.pop = filter_optimum(infills, least_infeasible=True)
+
+    def _advance(self, infills=None, **kwargs):
+        self.pop = filter_optimum(Population.merge(self.pop, infills), least_infeasible=True)
+
+
+class RandomSearch(_Archiving):
+    """`pop_size` uniformly random designs per generation (integers rounded by the repair)."""
+
+    def __init__(self, pop_size: int, repair: Repair, **kwargs):
+        super().__init__(**kwargs)
+        self.pop_size, self.repair = pop_size, repair
+
+    def _infill(self):
+        pop = FloatRandomSampling().do(self.problem, self.pop_size, random_state=self.random_state)
+        return self.repair.do(self.problem, pop)
+
+
+class GridSearch(_Archiving):
+    """A full-factorial design of experiments, evaluated `batch_size` points per generation."""
+
+    def __init__(self, points: np.ndarray, batch_size: int, **kwargs):
+        super().__init__(**kwargs)
+        self.points, self.batch_size, self.cursor = points, batch_size, 0
+
+    def _infill(self):
+        chunk = self.points[self.cursor : self.cursor + self.batch_size]
+        self.cursor += len(chunk)
+        return Population.new("X", chunk)
+
+
+def grid_points(problem: Problem, levels) -> np.ndarray:
+    """Full-factorial points: `levels` per variable (an int or a {name: int} mapping).
+
+    Integer variables take at most every integer of their range.
+    """
+    axes = []
+    for v in problem.variables:
+        n = levels.get(v.name) if OmegaConf.is_dict(levels) or isinstance(levels, dict) else levels
+        if not isinstance(n, int) or isinstance(n, bool) or n < 2:
+            raise ConfigError(f"optimizer.levels: need an int >= 2 for {v.name}, got {n!r}")
+        axis = np.linspace(v.low, v.high, n)
+        axes.append(np.unique(np.rint(axis)) if v.type == "int" else axis)
+    total = math.prod(len(a) for a in axes)
+    if total > MAX_GRID_POINTS:
+        raise ConfigError(f"optimizer.levels: {total} grid points, at most {MAX_GRID_POINTS}")
+    return np.array(list(itertools.product(*axes)), dtype=float)
+
+
+def _operators(opt: DictConfig) -> dict:
+    """SBX crossover and polynomial mutation, their keyword arguments from the config."""
+    return {
+        "crossover": SBX(**OmegaConf.to_container(opt.crossover)),
+        "mutation": PM(**OmegaConf.to_container(opt.mutation)),
+    }
+
+
+def _ref_dirs(opt: DictConfig, n_obj: int) -> np.ndarray:
+    return get_reference_directions("das-dennis", n_obj, n_partitions=int(opt.n_partitions))
+
+
+def _count(opt: DictConfig, key: str, minimum: int = 1) -> int:
+    """A whole-number setting of the optimizer config, at least `minimum`."""
+    value = opt.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"optimizer.{key}: must be a whole number >= {minimum}, got {value!r}")
+    return value
+
+
+def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
+    """The pymoo algorithm of `optimizer.kind`, seeded with `optimizer.seed`, and its n_gen."""
+    kind = opt.get("kind")
+    repair = IntegerRepair([i for i, v in enumerate(problem.variables) if v.type == "int"])
+    common = {"seed": int(opt.seed)}
+    if kind == "nsga2":
+        algorithm = NSGA2(
+            pop_size=_count(opt, "pop_size", 2),
+            repair=repair,
+            eliminate_duplicates=bool(opt.eliminate_duplicates),
+            **_operators(opt),
+            **common,
+        )
+    elif kind == "nsga3":
+        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+        algorithm = NSGA3(
+            ref_dirs=ref_dirs,
+            pop_size=max(_count(opt, "pop_size", 2), len(ref_dirs)),
+            repair=repair,
+            eliminate_duplicates=bool(opt.eliminate_duplicates),
+            **_operators(opt),
+            **common,
+        )
+    elif kind == "ctaea":
+        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+        algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), **common)
+    elif kind == "random":
+        algorithm = RandomSearch(_count(opt, "pop_size", 2), repair, **common)
+    elif kind == "grid":
+        points = grid_points(problem, opt.levels)
+        batch = _count(opt, "batch_size")
+        return GridSearch(points, batch, **common), math.ceil(len(points) / batch)
+    else:
+        raise ConfigError(
+            f"optimizer.kind: unknown {kind!r}; allowed: ['nsga2', 'nsga3', 'ctaea', 'random', "
+            "'grid']"
+        )
+    return algorithm, _count(opt, "n_gen")

@@ -1,0 +1,207 @@
+"""Report figures, drawn with matplotlib's object API (Agg canvas, no pyplot, no display).
+
+Every figure takes plain DataFrames: `wide` (one row per design, a boolean `front` column,
+`feasible`, `status`), `picks` (rule, design_id) and a rule -> colour map.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from evpipe.report.labels import (
+    FEASIBLE_COLOUR,
+    INFEASIBLE_COLOUR,
+    PARETO_COLOUR,
+    label,
+)
+
+matplotlib.rcParams["svg.hashsalt"] = "evpipe"  # stable SVG ids: same data, same file
+STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "axes.titlesize": 10}
+
+
+def new_figure(width_in: float, height_in: float) -> Figure:
+    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save(fig: Figure, out_dir: Path, name: str) -> list[str]:
+    """Write `name`.png and `name`.svg (no timestamps, so reruns give the same files)."""
+    fig.savefig(out_dir / f"{name}.png", dpi=110, metadata={"Software": None})
+    fig.set_layout_engine("none")  # keep the layout just computed: the SVG matches, and faster
+    fig.savefig(out_dir / f"{name}.svg", metadata={"Date": None, "Creator": None})
+    return [f"{name}.png", f"{name}.svg"]
+
+
+def _classes(wide: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """Designs that simulated, split into infeasible, feasible (off the front) and front."""
+    ok = wide[wide["status"] == "ok"]
+    feasible = ok["feasible"].fillna(False).astype(bool)
+    return {
+        "infeasible": ok[~feasible],
+        "feasible": ok[feasible & ~ok["front"]],
+        "Pareto front": ok[ok["front"]],
+    }
+
+
+_CLASS_STYLE = {
+    "infeasible": dict(color=INFEASIBLE_COLOUR, marker="x", s=10, alpha=0.5, linewidths=0.7),
+    "feasible": dict(color=FEASIBLE_COLOUR, marker="o", s=10, alpha=0.7, linewidths=0),
+    "Pareto front": dict(color=PARETO_COLOUR, marker="o", s=18, linewidths=0),
+}
+
+
+def _pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
+    """The selected designs' rows with their rule (one row per rule and design)."""
+    return picks[["rule", "design_id"]].merge(wide, on="design_id", how="inner")
+
+
+def _scatter(ax, wide, picks, colours, x: str, y: str, annotate: bool) -> None:
+    """One objective pair: design classes, then each rule's pick as a ring in its colour."""
+    for name, rows in _classes(wide).items():
+        ax.scatter(rows[x], rows[y], label=name, rasterized=len(rows) > 500, **_CLASS_STYLE[name])
+    points = _pick_points(wide, picks)
+    groups = list(points.groupby("rule", sort=False))
+    for i, (rule, rows) in enumerate(groups):  # concentric rings: every rule stays visible
+        ax.scatter(rows[x], rows[y], s=40 + 30 * (len(groups) - i), facecolors="none",
+                   edgecolors=colours.get(rule, "black"), linewidths=1.4, label=rule, zorder=3)
+    if annotate:
+        for k, ((px, py), rows) in enumerate(points.groupby([x, y], sort=False)):
+            ax.annotate(", ".join(rows["rule"]), (px, py), xytext=(8, 8 - 18 * (k % 2)),
+                        fontsize=7, textcoords="offset points",
+                        color=colours.get(rows["rule"].iloc[0]))
+
+
+def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
+    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed."""
+    m = len(keys)
+    size = max(2.6 * m, 5.0)
+    with matplotlib.rc_context(STYLE):
+        fig = new_figure(size, size)
+        axes = np.atleast_2d(fig.subplots(m, m, squeeze=False))
+        for i, y in enumerate(keys):
+            for j, x in enumerate(keys):
+                ax = axes[i, j]
+                if i == j:
+                    ax.hist(_classes(wide)["Pareto front"][x].dropna(), bins=12,
+                            color=PARETO_COLOUR, alpha=0.8)
+                    ax.set_ylabel("Pareto designs" if j == 0 else "")
+                    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+                else:
+                    _scatter(ax, wide, picks, colours, x, y, annotate=False)
+                    ax.set_ylabel(label(y) if j == 0 else "")
+                ax.set_xlabel(label(x) if i == m - 1 else "")
+        handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 5))
+    return fig
+
+
+def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
+    """Objective pairs of the 2-D fronts (the paper's Fig. 18 pairs f1-f2 and f3-f4)."""
+    pairs = [(keys[i], keys[i + 1]) for i in range(0, len(keys) - 1, 2)]
+    if len(keys) % 2 and len(keys) > 1:
+        pairs.append((keys[-1], keys[0]))
+    return pairs
+
+
+def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
+    """The 2-D fronts in objective pairs, each pick labelled with its rule name."""
+    pairs = paper_pairs(keys)
+    with matplotlib.rc_context(STYLE):
+        fig = new_figure(5.2 * len(pairs), 4.6)
+        for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
+            _scatter(ax, wide, picks, colours, x, y, annotate=True)
+            ax.set(xlabel=label(x), ylabel=label(y))
+        handles, names = fig.axes[0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 5))
+    return fig
+
+
+def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Figure:
+    """Parallel coordinates of the Pareto set, each axis scaled to its range over the set."""
+    values = front[list(columns)].astype(float)
+    low, high = values.min(), values.max()
+    span = (high - low).replace(0, 1.0)
+    scaled = (values - low) / span
+    with matplotlib.rc_context(STYLE):
+        fig = new_figure(max(1.5 * len(columns), 7.0), 4.8)
+        ax = fig.subplots()
+        x = np.arange(len(columns))
+        for row in scaled.to_numpy():
+            ax.plot(x, row, color=PARETO_COLOUR, alpha=0.35, linewidth=0.8)
+        picked = _pick_points(front, picks)
+        for rule, rows in picked.groupby("rule", sort=False):
+            pos = front.index[front["design_id"].isin(rows["design_id"])]
+            for row in scaled.loc[pos].to_numpy():
+                ax.plot(x, row, color=colours.get(rule, "black"), linewidth=2.2, label=rule)
+        for i, col in enumerate(columns):
+            ax.axvline(i, color="black", linewidth=0.6)
+            ax.annotate(f"{high[col]:.4g}", (i, 1.0), xytext=(0, 4), textcoords="offset points",
+                        ha="center", fontsize=7)
+            ax.annotate(f"{low[col]:.4g}", (i, 0.0), xytext=(0, -11), textcoords="offset points",
+                        ha="center", fontsize=7)
+        ax.set_xticks(x, [label(c).replace(" (", "\n(") for c in columns], fontsize=7)
+        ax.set(ylim=(-0.08, 1.08), yticks=[], ylabel="scaled to range over the Pareto set")
+        handles, names = ax.get_legend_handles_labels()
+        unique = dict(zip(names, handles, strict=True))
+        if unique:
+            ax.legend(unique.values(), unique.keys(), loc="upper left", bbox_to_anchor=(1.01, 1))
+    return fig
+
+
+def convergence(generations: pd.DataFrame) -> Figure:
+    """Hypervolume and feasible share per generation."""
+    with matplotlib.rc_context(STYLE):
+        fig = new_figure(7.0, 5.0)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        top.plot(generations["generation"], generations["hypervolume"], marker="o", ms=3,
+                 color=PARETO_COLOUR)
+        top.set(ylabel="hypervolume (–)",
+                title="Hypervolume of the feasible front (normalised objectives)")
+        bottom.plot(generations["generation"], 100 * generations["feasible_share"], marker="o",
+                    ms=3, color="#2ca02c")
+        bottom.set(xlabel="generation (–)", ylabel="feasible share (%)", ylim=(0, 105),
+                   title="Feasible share of each generation's evaluations")
+        bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+    return fig
+
+
+#: rows of a trace figure: (column, legend name, line style) per channel.
+TRACE_ROWS = (
+    (("speed_ref_kmh", "reference", "--"), ("speed_kmh", "actual", "-")),
+    (("soc", "SoC", "-"),),
+    (("torque_nm", "motor torque", "-"),),
+    (("power_kw", "battery power", "-"),),
+)
+TRACE_LABELS = ("speed (km/h)", "state of charge (–)", "motor torque (N·m)", "battery power (kW)")
+
+
+def traces(trace: pd.DataFrame, title: str) -> Figure:
+    """Per scenario (column): reference and actual speed, SoC, motor torque, battery power."""
+    scenarios = list(dict.fromkeys(trace["scenario"]))
+    with matplotlib.rc_context(STYLE):
+        fig = new_figure(max(4.0 * len(scenarios), 6.0), 8.5)
+        axes = fig.subplots(len(TRACE_ROWS), len(scenarios), squeeze=False, sharex="col")
+        for j, scen in enumerate(scenarios):
+            rows = trace[trace["scenario"] == scen]
+            for i, channels in enumerate(TRACE_ROWS):
+                ax = axes[i, j]
+                for col, name, style in channels:
+                    if col == "speed_ref_kmh" and not rows[col].abs().gt(0).any():
+                        continue  # full-demand tests (acceleration) follow no reference
+                    ax.plot(rows["time_s"], rows[col], style, linewidth=1.0, label=name)
+                ax.set_ylabel(TRACE_LABELS[i] if j == 0 else "")
+                if len(channels) > 1:
+                    ax.legend(loc="best", fontsize=7)
+            axes[0, j].set_title(scen)
+            axes[-1, j].set_xlabel("time (s)")
+        fig.suptitle(title)
+    return fig

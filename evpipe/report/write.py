@@ -1,0 +1,157 @@
+"""`write_report(store, run_id)`: the run's report from the database alone."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pandas as pd
+from omegaconf import OmegaConf
+
+from evpipe.decision import DecisionError, select
+from evpipe.report import figures, sql
+from evpipe.report.data import RunData, Table, load
+from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
+from evpipe.report.labels import rule_colours
+
+log = logging.getLogger(__name__)
+OUTPUTS = ("index.html", "report.md", "*.png", "*.svg")
+
+
+def report_dir(out_root: Path | str, experiment: str, run_id: str) -> Path:
+    """Where a run's report goes: <out_root>/<experiment>/<run_id>."""
+    return Path(out_root) / experiment / run_id
+
+
+def _labels(selections: pd.DataFrame) -> list[str]:
+    """`rule` for a rule's first pick, `rule #k` for its k-th."""
+    pairs = zip(selections["rule"], selections["rank"], strict=True)
+    return [r if k == 1 else f"{r} #{k}" for r, k in pairs]
+
+
+def _picks(data: RunData) -> tuple[pd.DataFrame, dict[str, str]]:
+    """Selections labelled as in `_labels`, and a colour per label (that of its rule)."""
+    sel = data.selections.copy()
+    base = rule_colours(data.rules)
+    sel["rule"] = _labels(sel)
+    colours = {lab: base[r] for lab, r in zip(sel["rule"], data.selections["rule"], strict=True)}
+    return sel, colours
+
+
+def tables(store, data: RunData) -> dict[str, Table]:
+    """Every report table, each produced by the SQL it shows."""
+    rid, dialect = data.run["run_id"], store.db.dialect
+    objectives = [o.key for o in data.objectives]
+    keys = list(dict.fromkeys([*data.variables, *objectives, *(c[0] for c in data.constraints)]))
+    spec = (data.variables, objectives, data.constraints, dialect)
+    queries = {
+        "run": ("Run record", sql.run_sql(rid)),
+        "counts": ("Designs evaluated", sql.counts_sql(rid)),
+        "ranges": ("Ranges over the Pareto set (like the paper's Table 2)",
+                   sql.ranges_sql(rid, keys, data.variables, dialect, data.computed_ids)),
+        "selections": ("Selections: design vector, objectives and constraint margins "
+                       "(margin < 0: violated)", sql.selections_sql(rid, data.rules, *spec)),
+        "front": ("Every design of the Pareto set",
+                  sql.front_sql(rid, *spec, computed_ids=data.computed_ids)),
+    }
+    if not data.generations.empty:
+        queries["generations"] = ("Generations", sql.generations_sql(rid))
+    return {k: Table(f"table-{k}", t, q, store.read_sql(q)) for k, (t, q) in queries.items()}
+
+
+def _unpicked(data: RunData) -> list[str]:
+    """Why each declared rule has no stored selection (rerunning the pure rules on the front)."""
+    missing = [r for r in data.rules if r not in set(data.selections["rule"])]
+    if not missing:
+        return []
+    try:
+        rows = select(data.cfg, data.front, data.objectives)
+    except DecisionError as exc:
+        return [f"decision rule {r!r}: {exc}" for r in missing]
+    messages = rows.drop_duplicates("rule").set_index("rule")["message"]
+    return [messages.get(r) or f"decision rule {r!r}: no selection stored" for r in missing]
+
+
+def _figures(data: RunData, out: Path) -> dict[str, FigureRef]:
+    """Draw and save every figure the data allows; return references by name."""
+    picks, colours = _picks(data)
+    keys = [o.key for o in data.objectives]
+    refs = {}
+
+    def add(name: str, fig, caption: str) -> None:
+        figures.save(fig, out, name)
+        refs[name] = FigureRef(name, caption)
+
+    if (data.wide["status"] == "ok").any() and len(keys) > 1:
+        add("front_matrix", figures.scatter_matrix(data.wide, keys, picks, colours),
+            "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule")
+        add("fronts_2d", figures.fronts_2d(data.wide, keys, picks, colours),
+            "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks labelled")
+    if not data.front.empty:
+        columns = list(dict.fromkeys([*data.variables, *keys]))
+        add("parallel", figures.parallel(data.front.reset_index(drop=True), columns, picks,
+                                         colours),
+            "Parallel coordinates of variables and objectives over the Pareto set")
+    if not data.generations.empty:
+        add("convergence", figures.convergence(data.generations),
+            "Convergence: hypervolume and feasible share per generation")
+    return refs
+
+
+def _trace_figures(data: RunData, out: Path) -> list[FigureRef]:
+    """One time-series figure per selected design with stored traces."""
+    refs = []
+    for design_id, trace in data.traces.items():
+        names = ", ".join(_labels(data.selections[data.selections["design_id"] == design_id]))
+        row = data.wide.set_index("design_id").loc[design_id]
+        vector = ", ".join(f"{v}={row[v]:.4g}" for v in data.variables)
+        name = f"trace_{design_id}"
+        figures.save(figures.traces(trace, f"design {design_id} ({names}): {vector}"), out, name)
+        refs.append(FigureRef(name, f"Time series of design {design_id}, picked by {names}"))
+    return refs
+
+
+def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list) -> list:
+    run = data.run
+    front_figs = [figs[n] for n in ("front_matrix", "fronts_2d", "parallel") if n in figs]
+    front = ("stored by the optimiser" if data.front_stored else
+             "computed here as the non-dominated feasible designs (the run stored no Pareto set)")
+    blocks = [
+        Heading(1, f"evpipe report: {run['experiment']} / {run['run_id']}"),
+        Para(f"Mode {run['mode']}, status {run['status']}, seed {run['seed']}, evpipe "
+             f"{run['evpipe_version']}. The Pareto set is {front}. Objectives: "
+             + ", ".join(f"{o.sense} {o.key}" for o in data.objectives) + "."),
+        Heading(2, "Run", "run"), tabs["run"], tabs["counts"],
+        Heading(2, "Pareto front", "front"), *front_figs, tabs["ranges"],
+        Heading(2, "Selections", "selections"), tabs["selections"],
+        *[Para(note) for note in _unpicked(data)],
+        Heading(2, "Traces of the selected designs", "traces"),
+        *(trace_figs or [Para("No traces stored for the selections of this run.")]),
+    ]
+    if "generations" in tabs:
+        blocks += [Heading(2, "Convergence", "convergence"), figs["convergence"],
+                   tabs["generations"]]
+    blocks += [
+        Heading(2, "Pareto set", "pareto-set"), tabs["front"],
+        Heading(2, "Configuration", "config"),
+        Code(OmegaConf.to_yaml(data.cfg), "yaml", "Full resolved configuration of the run"),
+    ]
+    return blocks
+
+
+def write_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
+    """Write reports/<experiment>/<run_id>/ (index.html, report.md, figures as PNG and SVG)
+    from the database alone; returns the path of index.html."""
+    data = load(store, run_id)
+    out = report_dir(out_root, data.run["experiment"], run_id)
+    out.mkdir(parents=True, exist_ok=True)
+    for pattern in OUTPUTS:
+        for old in out.glob(pattern):
+            old.unlink()
+    tabs = tables(store, data)
+    blocks = _blocks(data, tabs, _figures(data, out), _trace_figures(data, out))
+    title = f"evpipe report {data.run['experiment']} {run_id}"
+    (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
+    (out / "index.html").write_text(html(title, blocks), encoding="utf-8")
+    log.info("report written to %s", out / "index.html")
+    return out / "index.html"

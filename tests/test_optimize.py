@@ -1,0 +1,396 @@
+"""Optimisation: evaluator glue, repair, small studies in DuckDB, determinism, resume, ZDT front."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pandas as pd
+import pytest
+from omegaconf import OmegaConf
+from pymoo.core.population import Population
+from pymoo.indicators.hv import HV
+from pymoo.problems import get_problem
+
+import evpipe
+import evpipe.optimize.study as study_module
+from evpipe.db import Store
+from evpipe.evaluate import Evaluator
+from evpipe.optimize import main
+from evpipe.optimize.algorithms import EVProblem, IntegerRepair, make_algorithm
+from evpipe.optimize.study import (
+    StudyState,
+    load_checkpoint,
+    quiet,
+    run_generations,
+    save_checkpoint,
+)
+from evpipe.problem import INVALID_CV, Objective, Problem, Variable
+from evpipe.runinfo import run_record
+from tests.conftest import CONF, compose_cfg
+
+SMALL = ("optimizer.pop_size=12", "optimizer.n_gen=5")
+
+
+def _cfg(tmp_path, *overrides, db="study.duckdb"):
+    return compose_cfg(
+        "+experiment=nedc_pareto",
+        f"db.url=duckdb:///{tmp_path / db}",
+        f"optimizer.checkpoint_dir={tmp_path / 'checkpoints'}",
+        *overrides,
+    )
+
+
+@pytest.fixture
+def simulated(monkeypatch):
+    """Counts the designs passed to evpipe.simulate."""
+    counter = {"rows": 0, "calls": 0}
+    real = evpipe.simulate
+
+    def counting(cfg, designs, traces=False):
+        counter["rows"] += len(designs)
+        counter["calls"] += 1
+        return real(cfg, designs, traces=traces)
+
+    monkeypatch.setattr(evpipe, "simulate", counting)
+    return counter
+
+
+def _pareto(store: Store, run_id: str) -> pd.DataFrame:
+    """Pareto designs of a run: variables and the paper's objective metrics, sorted."""
+    return store.read_sql(
+        "SELECT d.ns, d.np, d.emf, d.rg, d.battery_mass_kg, m.metric, m.value "
+        "FROM pareto p JOIN designs d ON d.design_id = p.design_id "
+        "JOIN metrics m ON m.design_id = d.design_id "
+        "WHERE p.run_id = :run_id AND m.scenario = 'max_speed' "
+        "ORDER BY d.ns, d.np, d.emf, d.rg, m.metric",
+        {"run_id": run_id},
+    )
+
+
+def _rows(store: Store, run_id: str) -> pd.DataFrame:
+    """Every design of a run with its metrics, without ids and timestamps."""
+    return store.read_sql(
+        "SELECT d.generation, d.ns, d.np, d.emf, d.rg, d.status, d.feasible, "
+        "d.constraint_violation, m.scenario, m.metric, m.value FROM designs d "
+        "LEFT JOIN metrics m ON m.design_id = d.design_id WHERE d.run_id = :run_id "
+        "ORDER BY d.design_id, m.scenario, m.metric",
+        {"run_id": run_id},
+    )
+
+
+# --- evaluator ---------------------------------------------------------------------------------
+
+
+def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, caplog):
+    cfg = _cfg(tmp_path)
+    store = Store(cfg.db.url)
+    run_id = store.start_run(**run_record(cfg))
+    ev = Evaluator(cfg, store, run_id)
+    X = pd.DataFrame(
+        {
+            "ns": [80, 80, 60, 80],
+            "np": [5, 4, 3, 5],
+            "emf": [1.0, 0.251, 0.5, 1.0],
+            "rg": [6.0, 6.1, 8.0, 6.0],
+        }
+    )
+    caplog.set_level(logging.INFO, logger="evpipe.evaluate")
+    first = ev(X, generation=1)
+    assert simulated["rows"] == 3  # the duplicate row is simulated once
+    assert "1 of 4 designs are duplicates" in caplog.text
+    second = ev(X, generation=2)
+    assert simulated["rows"] == 3
+    assert "reused 3 of 3 from cache" in caplog.text
+    assert second["cached"].all() and not first["cached"].any()
+    same = ["design_id", "cached"]
+    pd.testing.assert_frame_equal(first.drop(columns=same), second.drop(columns=same))
+    stored = store.designs(run_id)
+    assert len(stored) == 8
+    assert stored["cached_from"].iloc[4:].tolist() == first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    pd.testing.assert_frame_equal(ev.stored(1), first)
+
+
+def test_evaluator_without_cache_simulates_again(tmp_path, simulated):
+    cfg = _cfg(tmp_path, "db.cache=false")
+    store = Store(cfg.db.url)
+    ev = Evaluator(cfg, store, store.start_run(**run_record(cfg)))
+    X = pd.DataFrame({"ns": [80], "np": [5], "emf": [1.0], "rg": [6.0]})
+    ev(X)
+    ev(X)
+    assert simulated["rows"] == 2
+
+
+def test_failed_design_is_stored_infeasible_and_read_back_alike(tmp_path):
+    cfg = _cfg(tmp_path, "battery.soc_init=0.1")  # a 1s1p pack runs flat on NEDC
+    store = Store(cfg.db.url)
+    ev = Evaluator(cfg, store, store.start_run(**run_record(cfg)))
+    X = pd.DataFrame({"ns": [1, 80], "np": [1, 5], "emf": [1.0, 1.0], "rg": [6.0, 6.0]})
+    wide = ev(X)
+    assert wide["status"].tolist() == ["failed", "ok"]
+    assert "depleted" in wide["failure_reason"].iloc[0] and wide["failure_reason"].iloc[1] is None
+    assert wide["feasible"].tolist() == [False, True]
+    assert wide["constraint_violation"].iloc[0] == INVALID_CV
+    stored = store.designs()
+    assert stored["status"].tolist() == ["failed", "ok"] and not stored["feasible"].iloc[0]
+    again = ev(X)
+    assert again["cached"].all()
+    pd.testing.assert_frame_equal(
+        again.drop(columns=["design_id", "cached"]), wide.drop(columns=["design_id", "cached"])
+    )
+
+
+# --- pymoo machinery ---------------------------------------------------------------------------
+
+
+def test_repair_keeps_integers_integral_and_inside_bounds(tmp_path):
+    problem = Problem.from_cfg(_cfg(tmp_path))
+    pymoo_problem = EVProblem(problem)
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-20, 120, size=(200, 4))
+    Y = IntegerRepair([0, 1]).do(pymoo_problem, Population.new("X", X)).get("X")
+    assert np.all(Y[:, :2] == np.rint(Y[:, :2]))
+    assert np.all(Y[:, :2] >= pymoo_problem.xl[:2]) and np.all(Y[:, :2] <= pymoo_problem.xu[:2])
+    assert np.array_equal(Y[:, 2:], X[:, 2:])  # real variables untouched
+
+
+def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
+    zdt = get_problem("zdt1", n_var=10)
+    variables = tuple(Variable(f"x{i}", f"x{i}", "real", 0.0, 1.0) for i in range(10))
+    problem = Problem(variables, (Objective("zdt.f1", "min"), Objective("zdt.f2", "min")))
+    ids = iter(range(1_000_000))
+
+    def batch(X, generation):
+        F = zdt.evaluate(X.to_numpy())
+        return X.assign(
+            design_id=[next(ids) for _ in range(len(X))],
+            status="ok",
+            cached=False,
+            feasible=True,
+            constraint_violation=0.0,
+            **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]},
+        )
+
+    class Generations:
+        rows = []
+
+        def write_generation(self, *row):
+            self.rows.append(row)
+
+    opt = OmegaConf.load(CONF / "optimizer" / "nsga2.yaml")
+    opt.merge_with({"seed": 1, "pop_size": 40, "n_gen": 60})
+    algorithm, n_gen = make_algorithm(opt, problem)
+    algorithm.setup(EVProblem(problem), termination=("n_gen", n_gen))
+    algorithm.problem.batch = batch
+    state = StudyState("zdt", algorithm, n_gen)
+    store = Generations()
+    run_generations(state, problem, store, "zdt", tmp_path / "zdt.pkl", set())
+    hv = HV(ref_point=np.array([1.1, 1.1]))
+    assert hv(problem.objectives(state.archive)) >= 0.95 * hv(zdt.pareto_front())
+    assert len(store.rows) == 60 and state.n_evals == 40 * 60
+    hvs = [r[-1] for r in store.rows]
+    assert all(b >= a for a, b in zip(hvs, hvs[1:], strict=False))  # archive HV never drops
+
+
+def test_checkpoint_falls_back_to_dill_for_what_pickle_cannot(tmp_path):
+    save_checkpoint(StudyState("f", algorithm=lambda: 42, n_gen=1), tmp_path / "c.pkl")
+    assert load_checkpoint(tmp_path / "c.pkl").algorithm() == 42
+
+
+def test_progress_bar_is_quiet_in_ci(monkeypatch):
+    monkeypatch.setenv("CI", "1")
+    assert quiet()
+
+
+# --- studies in DuckDB -------------------------------------------------------------------------
+
+
+def test_small_study_stores_every_evaluation_and_feasible_pareto(tmp_path, capsys, caplog):
+    cfg = _cfg(tmp_path, "optimizer.pop_size=20", "optimizer.n_gen=10")
+    store = Store(cfg.db.url)
+    caplog.set_level(logging.INFO, logger="evpipe.optimize")
+    run_id = main(cfg, store)
+    assert store.run(run_id)["status"] == "finished"
+    gens = store.read_sql(
+        "SELECT * FROM generations WHERE run_id = :r ORDER BY generation", {"r": run_id}
+    )
+    designs = store.designs(run_id)
+    assert gens["generation"].tolist() == list(range(1, 11))
+    assert len(designs) == gens["n_evals"].sum() <= 20 * 10
+    short = gens[gens["n_evals"] < 20]["generation"].tolist()
+    assert short == [g for g in range(1, 11) if f"generation {g}: " in caplog.text]
+    assert designs.groupby("generation").size().tolist() == gens["n_evals"].tolist()
+    problem = Problem.from_cfg(cfg)
+    pareto = store.read_sql("SELECT design_id FROM pareto WHERE run_id = :r", {"r": run_id})
+    wide = store.metrics(run_id, wide=True).merge(designs, on="design_id")
+    front = wide[wide["design_id"].isin(pareto["design_id"])]
+    assert len(front) > 0 and front["feasible"].all()
+    for c in problem.constraint_specs:
+        values = front[c.key]
+        assert ((c.low is None or values >= c.low) & (c.high is None or values <= c.high)).all()
+    out = capsys.readouterr().out
+    assert "Pareto set" in out and f"number of solutions      {len(front)}" in out
+
+
+class Stop(KeyboardInterrupt):
+    """Raised by a test hook to stop a study."""
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted small study: (its rows, its Pareto set)."""
+    tmp_path = tmp_path_factory.mktemp("reference")
+    cfg = _cfg(tmp_path, *SMALL)
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    return _rows(store, run_id), _pareto(store, run_id)
+
+
+def test_same_seed_gives_identical_rows(tmp_path, reference):
+    cfg = _cfg(tmp_path, *SMALL, db="a.duckdb")
+    store = Store(cfg.db.url)
+    pd.testing.assert_frame_equal(_rows(store, main(cfg, store)), reference[0])
+    cfg = _cfg(tmp_path, *SMALL, "seed=1", db="b.duckdb")
+    store = Store(cfg.db.url)
+    assert not _rows(store, main(cfg, store)).equals(reference[0])
+
+
+def _stop_at(k):
+    def callback(generation):
+        if generation == k:
+            raise Stop
+
+    return callback
+
+
+def test_resume_after_interrupt_gives_the_same_pareto_set(tmp_path, simulated, reference):
+    cfg = _cfg(tmp_path, *SMALL)
+    store = Store(cfg.db.url)
+    with pytest.raises(Stop):
+        main(cfg, store, callback=_stop_at(2))
+    run_id = store.latest_run()
+    assert store.run(run_id)["status"] == "interrupted"
+    simulated["rows"] = 0
+    assert main(_cfg(tmp_path, *SMALL, f"resume={run_id}"), store) == run_id
+    assert store.run(run_id)["status"] == "finished"
+    designs = store.designs(run_id)
+    assert designs.groupby("generation").size().to_dict() == {g: 12 for g in range(1, 6)}
+    assert simulated["rows"] <= 3 * 12  # generations 1-2 are not evaluated again
+    pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
+
+
+def test_resume_after_stop_between_store_and_checkpoint(tmp_path, monkeypatch, reference):
+    cfg = _cfg(tmp_path, *SMALL)
+    store = Store(cfg.db.url)
+    real = study_module.save_checkpoint
+
+    def stop_before_checkpoint_3(state, path):
+        if state.generation == 3:
+            raise Stop
+        real(state, path)
+
+    monkeypatch.setattr(study_module, "save_checkpoint", stop_before_checkpoint_3)
+    with pytest.raises(Stop):
+        main(cfg, store)
+    monkeypatch.setattr(study_module, "save_checkpoint", real)
+    run_id = store.latest_run()
+    main(_cfg(tmp_path, *SMALL, "resume=latest"), store)
+    designs = store.designs(run_id)
+    assert designs.groupby("generation").size().to_dict() == {g: 12 for g in range(1, 6)}
+    gens = store.read_sql("SELECT generation FROM generations WHERE run_id = :r", {"r": run_id})
+    assert sorted(gens["generation"]) == [1, 2, 3, 4, 5]
+    pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
+
+
+def test_resume_refuses_a_changed_study_and_a_finished_run(tmp_path):
+    cfg = _cfg(tmp_path, *SMALL)
+    store = Store(cfg.db.url)
+    with pytest.raises(Stop):
+        main(cfg, store, callback=_stop_at(1))
+    run_id = store.latest_run()
+    with pytest.raises(ValueError, match="differ from the interrupted run"):
+        main(_cfg(tmp_path, *SMALL, f"resume={run_id}", "optimizer.mutation.eta=5"), store)
+    main(_cfg(tmp_path, *SMALL, f"resume={run_id}"), store)
+    with pytest.raises(ValueError, match="already finished"):
+        main(_cfg(tmp_path, *SMALL, "resume=latest"), store)
+    live = store.start_run(**run_record(cfg))  # this process is alive: the run is running
+    with pytest.raises(ValueError, match="still running"):
+        main(_cfg(tmp_path, *SMALL, f"resume={live}"), store)
+
+
+def test_infeasible_only_study_reports_the_least_infeasible_design(tmp_path, capsys):
+    cfg = _cfg(tmp_path, "optimizer.pop_size=8", "optimizer.n_gen=2")
+    cfg.problem.constraints[2].max = 0.1  # lighter than one cell: nothing can be feasible
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    pareto = store.read_sql(
+        "SELECT d.feasible, d.constraint_violation FROM pareto p JOIN designs d "
+        "ON d.design_id = p.design_id WHERE p.run_id = :r",
+        {"r": run_id},
+    )
+    designs = store.designs(run_id)
+    assert len(pareto) == 1 and not pareto["feasible"].iloc[0]
+    assert pareto["constraint_violation"].iloc[0] == designs["constraint_violation"].min()
+    assert "No feasible design" in capsys.readouterr().out
+
+
+def test_error_marks_the_run_failed(tmp_path, monkeypatch):
+    cfg = _cfg(tmp_path, *SMALL)
+    store = Store(cfg.db.url)
+
+    def broken(cfg, designs, traces=False):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(evpipe, "simulate", broken)
+    with pytest.raises(RuntimeError, match="solver exploded"):
+        main(cfg, store)
+    assert store.run(store.latest_run())["status"] == "failed"
+
+
+def test_random_search_samples_pop_size_designs_per_generation(tmp_path):
+    cfg = _cfg(tmp_path, "optimizer=random", "optimizer.pop_size=8", "optimizer.n_gen=3")
+    store = Store(cfg.db.url)
+    designs = store.designs(main(cfg, store))
+    assert designs.groupby("generation").size().tolist() == [8, 8, 8]
+    assert (designs["ns"] == designs["ns"].round()).all()
+
+
+@pytest.mark.parametrize("optimizer", ["optimizer=nsga3 optimizer.pop_size=4", "optimizer=ctaea"])
+def test_reference_direction_algorithms_run_a_study(tmp_path, optimizer):
+    cfg = _cfg(tmp_path, *optimizer.split(), "optimizer.n_partitions=2", "optimizer.n_gen=2")
+    store = Store(cfg.db.url)
+    designs = store.designs(main(cfg, store))
+    assert designs.groupby("generation").size().tolist() == [10, 10]  # C(5, 3) directions
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("optimizer.n_gen=0", "optimizer.n_gen: must be a whole number >= 1"),
+        ("optimizer.kind=moead", "optimizer.kind: unknown 'moead'"),
+        ("evaluator.kind=cluster", "evaluator.kind: unknown 'cluster'"),
+    ],
+)
+def test_bad_optimizer_settings_fail_before_a_run_is_recorded(tmp_path, override, message):
+    cfg = _cfg(tmp_path, *SMALL, override)
+    store = Store(cfg.db.url)
+    with pytest.raises(ValueError, match=message):
+        main(cfg, store)
+    assert store.latest_run() is None
+
+
+def test_grid_evaluates_the_full_factorial(tmp_path):
+    cfg = _cfg(
+        tmp_path,
+        "optimizer=grid",
+        "optimizer.batch_size=10",
+        "optimizer.levels={ns: 3, np: 2, emf: 2, rg: 2}",
+    )
+    cfg.problem.variables[0].merge_with({"low": 70, "high": 72})
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    designs = store.designs(run_id)
+    assert len(designs) == 3 * 2 * 2 * 2
+    assert len(designs.drop_duplicates(["ns", "np", "emf", "rg"])) == len(designs)
+    assert sorted(designs["ns"].unique()) == [70, 71, 72]
+    assert designs["generation"].max() == 3

@@ -1,0 +1,199 @@
+"""Reports from a tiny study stored through the real Store and simulator."""
+
+import re
+import xml.etree.ElementTree as ET
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hydra import compose, initialize_config_dir
+
+import evpipe
+from evpipe.db import Store
+from evpipe.report import select_and_trace, write_report
+from evpipe.report.__main__ import main
+from evpipe.report.data import non_dominated
+from evpipe.report.labels import fmt, label, unit
+from evpipe.runinfo import run_record
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MASS = "vehicle.mass_kg"
+
+
+def compose_cfg(name: str):
+    with initialize_config_dir(str(CONF), version_base=None):
+        return compose("config", overrides=["~db", f"name={name}", "mode=optimize"])
+
+
+def sample(n: int = 80) -> pd.DataFrame:
+    """Designs in the ranges of the paper's Table 2 (some meet the constraints, most do not),
+    with the vehicle mass varied too (a dotted-path variable, stored in params_json)."""
+    rng = np.random.default_rng(1)
+    return pd.DataFrame({"ns": rng.integers(70, 86, n), "np": rng.integers(4, 6, n),
+                         "emf": rng.uniform(0.2, 0.42, n).round(3),
+                         "rg": rng.uniform(4.8, 7.5, n).round(2),
+                         MASS: rng.choice([1500.0, 1540.0], n)})
+
+
+def store_study(store: Store, cfg, X: pd.DataFrame, pareto: bool = True) -> str:
+    """Simulate X, store it as two generations with stats and (optionally) its Pareto set."""
+    run_id = store.start_run(**run_record(cfg))
+    res = evpipe.simulate(cfg, X)
+    designs = res.designs.assign(model_hash=evpipe.model_hash(cfg, list(X.columns)))
+    designs["params"] = [{MASS: float(m)} for m in designs.pop(MASS)]
+    wide = res.metrics.assign(key=res.metrics["scenario"] + "." + res.metrics["metric"]).pivot(
+        index="row", columns="key", values="value")
+    v10, vmax = wide["acceleration.v10_kmh"], wide["acceleration.vmax_kmh"]
+    ok = v10.between(55, 65) & vmax.between(115, 125) & (designs["battery_mass_kg"] < 200)
+    designs["feasible"] = ok.to_numpy() & (designs["status"] == "ok")
+    designs["constraint_violation"] = np.where(designs["feasible"], 0.0, 1.0)
+    half = len(X) // 2
+    ids = []
+    for gen, part in enumerate([slice(0, half), slice(half, len(X))]):
+        rows = designs.iloc[part].reset_index(drop=True)
+        metrics = res.metrics[res.metrics["row"].between(part.start, part.stop - 1)]
+        ids += store.write_designs(run_id, rows, metrics.assign(row=metrics["row"] - part.start),
+                                   generation=gen)
+        n_feasible = int(rows["feasible"].sum())
+        store.write_generation(run_id, gen, len(rows), len(rows), n_feasible, 0.1 * (gen + 1))
+    if pareto:
+        f = np.column_stack([designs["battery_mass_kg"], -wide["max_speed.soc_end"],
+                             wide["max_speed.peak_power_kw"], designs["rg"]])
+        feasible = designs["feasible"].to_numpy()
+        front = np.flatnonzero(feasible)[non_dominated(f[feasible])]
+        store.write_pareto(run_id, [ids[i] for i in front])
+    store.finish_run(run_id)
+    return run_id
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    store = Store(f"duckdb:///{root / 'evpipe.duckdb'}")
+    cfg = compose_cfg("tiny")
+    run_id = store_study(store, cfg, sample())
+    picks = select_and_trace(cfg, store, run_id)
+    index = write_report(store, run_id, root / "reports")
+    yield store, cfg, run_id, picks, index
+    store.close()
+
+
+class Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.refs, self.ids, self.tags = [], set(), []
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        self.tags.append(tag)
+        self.refs += [attrs[a] for a in ("src", "href") if a in attrs]
+        if "id" in attrs:
+            self.ids.add(attrs["id"])
+
+
+def test_selections_and_traces_are_stored(study):
+    store, cfg, run_id, picks, _ = study
+    assert picks["message"].isna().all(), picks["message"].dropna().tolist()
+    stored = store.read_sql(
+        f"SELECT rule, design_id, rank FROM selections WHERE run_id = '{run_id}'")
+    assert sorted(stored["rule"]) == sorted(cfg.decision)
+    pareto = set(store.read_sql(f"SELECT design_id FROM pareto WHERE run_id = '{run_id}'")
+                 ["design_id"])
+    assert set(stored["design_id"]) <= pareto
+    for design_id in stored["design_id"].unique():
+        trace = store.traces(int(design_id))
+        assert {"nedc", "acceleration", "max_speed"} <= set(trace["scenario"])
+    designs = store.designs(run_id).set_index("design_id")
+    light = stored.set_index("rule").loc["min_battery_mass", "design_id"]
+    lightest = designs.loc[list(pareto), "battery_mass_kg"].min()
+    assert designs.loc[light, "battery_mass_kg"] == lightest
+
+
+def test_report_files_html_links_and_figures(study):
+    store, _, run_id, picks, index = study
+    out = index.parent
+    assert out.parts[-2:] == ("tiny", run_id)
+    assert (out / "report.md").stat().st_size > 0
+    parser = Links()
+    parser.feed(index.read_text())
+    assert {"table", "img", "figure"} <= set(parser.tags)
+    assert parser.refs
+    for ref in parser.refs:
+        if ref.startswith("#"):
+            assert ref[1:] in parser.ids
+        else:
+            assert "://" not in ref and (out / ref).is_file(), ref
+    names = {p.stem for p in out.glob("*.png")}
+    assert {"front_matrix", "fronts_2d", "parallel", "convergence"} <= names
+    traced = {f"trace_{int(i)}" for i in picks["design_id"].dropna().unique()}
+    assert traced <= names
+    for png in out.glob("*.png"):
+        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
+        svg = png.with_suffix(".svg")
+        assert ET.parse(svg).getroot().tag.endswith("svg")
+
+
+def tables(md: str) -> list[str]:
+    """Table lines and SQL blocks of report.md."""
+    return [line for line in md.splitlines() if line.startswith("|") or "SELECT" in line]
+
+
+def test_report_content_and_regeneration(study, tmp_path):
+    store, cfg, run_id, picks, index = study
+    md = (index.parent / "report.md").read_text()
+    for rule in cfg.decision:
+        assert f"| {rule} | 1 |" in md
+    assert "number of solutions" in md and "margin acceleration.v10_kmh" in md
+    assert re.search(r"\| vehicle\.mass_kg \| kg \| 15(00|40) \| 15(00|40) \|", md)
+    assert f"seed {cfg.seed}" in md and evpipe.__version__ in md
+    again = write_report(store, run_id, tmp_path / "again")
+    assert tables(again.with_name("report.md").read_text()) == tables(md)
+    n_pareto = len(store.read_sql(f"SELECT design_id FROM pareto WHERE run_id = '{run_id}'"))
+    assert re.search(rf"\| number of solutions \|  \| {n_pareto} \| {n_pareto} \|", md)
+
+
+def test_table_sql_reproduces_the_tables(study):
+    store, _, run_id, _, index = study
+    md = (index.parent / "report.md").read_text()
+    blocks = re.findall(r"```sql\n(.*?)\n```", md, flags=re.S)
+    assert len(blocks) >= 5
+    selection_sql = next(b for b in blocks if "FROM selections s" in b)
+    frame = store.read_sql(selection_sql)
+    assert len(frame) == len(store.read_sql(
+        f"SELECT * FROM selections WHERE run_id = '{run_id}'"))
+    assert (frame.filter(like="margin ") >= 0).all().all()  # picks come from the feasible front
+
+
+def test_cli_latest_without_pareto_or_feasible_designs(tmp_path, capsys):
+    db = tmp_path / "cli.duckdb"
+    cfg = compose_cfg("nofeasible")
+    with Store(f"duckdb:///{db}") as store:
+        # rg = 12 makes every design too slow at 10 s: nothing is feasible
+        run_id = store_study(store, cfg, sample().assign(rg=12.0).head(4), pareto=False)
+    assert main(["run=latest", f"db={db}", f"out={tmp_path / 'r'}"]) == 0
+    index = Path(capsys.readouterr().out.strip())
+    assert index == tmp_path / "r" / "nofeasible" / run_id / "index.html"
+    md = index.with_name("report.md").read_text()
+    assert "no candidate left" in md and "computed here" in md
+    assert main(["run=nope", f"db={db}"]) == 1
+    assert "unknown run_id" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="unknown argument 'colour=red'"):
+        main(["run=latest", "colour=red"])
+    assert main(["run=latest", f"db={tmp_path / 'missing.duckdb'}"]) == 1
+    assert not (tmp_path / "missing.duckdb").exists()
+
+
+def test_labels_and_formats():
+    assert unit("max_speed.peak_power_kw") == "kW" and unit("acceleration.v10_kmh") == "km/h"
+    assert label("max_speed.soc_end") == "max_speed: SoC end (–)"
+    assert label("battery_mass_kg") == "battery mass (kg)"
+    assert [fmt(v) for v in (np.int64(3), 0.72128, 151.07, float("nan"), None, True)] == [
+        "3", "0.7213", "151.1", "", "", "yes"]
+
+
+def test_non_dominated():
+    f = np.array([[1, 3], [2, 2], [3, 1], [2, 3], [3, 3], [1, 3]], dtype=float)
+    assert non_dominated(f).tolist() == [True, True, True, False, False, True]
