@@ -117,6 +117,23 @@ def _integers(values: pd.Series, name: str) -> pd.Series:
     return numeric.astype("int64")
 
 
+def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> None:
+    """Insert a DataFrame inside the open transaction; DuckDB reads it directly (much faster)."""
+    columns = [c.name for c in table.columns if c.name in frame.columns]
+    if conn.dialect.name != "duckdb":
+        conn.execute(table.insert(), frame[columns].astype(object).where(frame[columns].notna(),
+                                                                        None).to_dict("records"))
+        return
+    raw = conn.connection.driver_connection
+    view = f"_evpipe_insert_{table.name}"
+    raw.register(view, frame[columns])
+    try:
+        names = ", ".join(columns)
+        raw.execute(f"INSERT INTO {table.name} ({names}) SELECT {names} FROM {view}")
+    finally:
+        raw.unregister(view)
+
+
 def _design_keys(frame: pd.DataFrame) -> pd.DataFrame:
     """The cache key columns (ns, np, emf, rg, params_json) of a designs/variables frame."""
     missing = [c for c in ("ns", "np", "emf", "rg") if c not in frame.columns]
@@ -378,12 +395,11 @@ class Store:
             )
             for design_id, row in zip(ids, rows, strict=True):
                 row.update(design_id=design_id, run_id=run_id, generation=generation)
-            conn.execute(s.designs.insert(), rows)
-            metric_rows = [
-                dict(design_id=ids[r], scenario=sc, metric=m, value=v) for r, sc, m, v in values
-            ]
-            if metric_rows:
-                conn.execute(s.metrics.insert(), metric_rows)
+            _bulk_insert(conn, s.designs, pd.DataFrame(rows))
+            if values:
+                metric_rows = pd.DataFrame(values, columns=["row", "scenario", "metric", "value"])
+                metric_rows.insert(0, "design_id", np.asarray(ids)[metric_rows.pop("row")])
+                _bulk_insert(conn, s.metrics, metric_rows)
         return [int(i) for i in ids]
 
     def _design_rows(self, frame: pd.DataFrame) -> list[dict]:
@@ -450,16 +466,21 @@ class Store:
         lowest design_id.
         """
         keys = _design_keys(variables_df)
+        unique = keys.drop_duplicates()
+        # Join against the candidate keys in SQL, so the cost does not grow with the database.
+        wanted = sa.values(*(sa.column(c, s.designs.c[c].type) for c in DESIGN_KEYS),
+                           name="wanted").data(
+            [(int(r.ns), int(r.np), float(r.emf), float(r.rg), r.params_json)
+             for r in unique.itertuples(index=False)])
         cols = [
             s.designs.c[c]
             for c in (*DESIGN_KEYS, "design_id", "status", "failure_reason", "battery_mass_kg")
         ]
+        match = sa.and_(*(s.designs.c[c] == wanted.c[c] for c in DESIGN_KEYS))
         query = (
             sa.select(*cols)
-            .where(
-                s.designs.c.model_hash == model_hash,
-                s.designs.c.ns.in_(sorted(set(keys["ns"].tolist()))),
-            )
+            .select_from(s.designs.join(wanted, match))
+            .where(s.designs.c.model_hash == model_hash)
             .order_by(sa.case((s.designs.c.status == "ok", 0), else_=1), s.designs.c.design_id)
         )
         with self.db.begin() as conn:
