@@ -17,10 +17,11 @@ defaults:
   - optimizer: nsga2
   - decision: [min_battery_mass, min_gear_ratio, knee, weighted_sum, topsis, lexicographic]
   - evaluator: serial
+  - calibration: paper                      # targets and parameters for mode=calibrate
   - _self_
 
 name: default          # experiment name recorded in the database and used for output folders
-mode: simulate         # simulate: evaluate design.points | optimize: run the study in problem/optimizer
+mode: simulate         # simulate: design.points | optimize: the study | calibrate | reproduce
 seed: 0
 resume: null           # optimise only: a run_id or `latest` to continue an interrupted study
 report: true           # write a report under reports/<name>/<run_id>/ at the end of a study

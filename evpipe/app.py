@@ -1,7 +1,8 @@
 """The command line: `python -m evpipe [+experiment=NAME] [overrides]` (Hydra).
 
 mode=simulate evaluates `design.points`; mode=optimize runs the study declared in `problem` and
-`optimizer`. Both record the run and every evaluated design in the results store (`db.url`).
+`optimizer`; mode=calibrate fits unspecified parameters (`calibration`); mode=reproduce compares
+with the paper. All record their runs and every evaluated design in the results store (`db.url`).
 """
 
 from __future__ import annotations
@@ -94,6 +95,14 @@ def run(cfg: DictConfig) -> str:
     out_dir = Path(_output_dir())
     if cfg.mode == "simulate":
         return run_simulate(cfg, store, out_dir)
+    if cfg.mode == "calibrate":
+        from evpipe import calibrate
+
+        return calibrate.main(cfg, store)
+    if cfg.mode == "reproduce":
+        from evpipe import reproduce
+
+        return reproduce.main(cfg, store)
     from evpipe import optimize
 
     run_id = optimize.main(cfg, store)

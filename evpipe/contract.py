@@ -31,5 +31,6 @@ ALIASES = {
 }
 #: per-design quantities (no scenario prefix)
 PER_DESIGN = ("battery_mass_kg", *ALIASES)
-#: run modes the command line dispatches and the database records
-MODES = ("simulate", "optimize", "calibrate")
+#: run modes the command line dispatches (the database records all but `reproduce`, which
+#: stores its designs as a simulate run and its study as an optimize run)
+MODES = ("simulate", "optimize", "calibrate", "reproduce")

@@ -46,7 +46,24 @@ def serial_backend(cfg: DictConfig) -> Backend:
     return run
 
 
-BACKENDS: dict[str, Callable[[DictConfig], Backend]] = {"serial": serial_backend}
+def dask_backend(cfg: DictConfig) -> Backend:
+    """Simulate on a Dask cluster (evpipe.distributed, imported only when chosen)."""
+    from evpipe.distributed import DaskBackend
+
+    return DaskBackend(cfg)
+
+
+def close_backend(backend: Backend) -> None:
+    """Release what a backend holds (the dask one: its client and LocalCluster)."""
+    close = getattr(backend, "close", None)
+    if close is not None:
+        close()
+
+
+BACKENDS: dict[str, Callable[[DictConfig], Backend]] = {
+    "serial": serial_backend,
+    "dask": dask_backend,
+}
 
 
 def make_backend(cfg: DictConfig) -> Backend:
@@ -100,6 +117,16 @@ class Evaluator:
             for alias, path in ALIASES.items()
             if alias not in self.variables
         }
+
+    def close(self) -> None:
+        """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
+        close_backend(self.backend)
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def __call__(self, X: pd.DataFrame, generation: int | None = None) -> pd.DataFrame:
         """Evaluate, store in one transaction and return the wide results of the rows of X."""

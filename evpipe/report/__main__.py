@@ -1,5 +1,6 @@
 """`python -m evpipe.report run=<run_id|latest> [db=<url or path>] [out=reports] [name=<experiment>]
-[select=auto|never]`: write a run's report from the database.
+[select=auto|never]`: write a run's report from the database. `sweep=<multirun dir|latest>`
+instead of `run=` writes one page comparing the jobs of a multirun sweep (evpipe.report.sweep).
 
 `select=auto` (default) first applies the run's decision rules and simulates the picks' traces
 when the run has no stored selections (e.g. a study run with report=false or interrupted);
@@ -15,12 +16,14 @@ from omegaconf import OmegaConf
 
 from evpipe.db import DEFAULT_URL, Store, StoreError
 from evpipe.decision import DecisionError
+from evpipe.report import sweep
 from evpipe.report.trace import select_and_trace
 from evpipe.report.write import write_report
 
-USAGE = ("python -m evpipe.report run=<run_id|latest> [db=<url or path>] [out=reports] "
-         "[name=<experiment>] [select=auto|never]")
-ALLOWED = {"run": None, "db": DEFAULT_URL, "out": "reports", "name": None, "select": "auto"}
+USAGE = ("python -m evpipe.report run=<run_id|latest>|sweep=<multirun dir|latest> "
+         "[db=<url or path>] [out=reports] [name=<experiment>] [select=auto|never]")
+ALLOWED = {"run": None, "sweep": None, "db": DEFAULT_URL, "out": "reports", "name": None,
+           "select": "auto"}
 
 
 def parse(argv: list[str]) -> dict:
@@ -32,8 +35,9 @@ def parse(argv: list[str]) -> dict:
             raise SystemExit(f"error: unknown argument {arg!r}; allowed: {', '.join(ALLOWED)}"
                              f"\nusage: {USAGE}")
         args[key] = value
-    if not args["run"]:
-        raise SystemExit(f"error: run=<run_id|latest> is required\nusage: {USAGE}")
+    if bool(args["run"]) == bool(args["sweep"]):
+        raise SystemExit(f"error: give one of run=<run_id|latest> or sweep=<dir|latest>"
+                         f"\nusage: {USAGE}")
     if args["select"] not in ("auto", "never"):
         raise SystemExit(f"error: select={args['select']!r}; allowed: auto, never")
     return args
@@ -53,6 +57,8 @@ def resolve_run(store: Store, run: str, name: str | None) -> str:
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = parse(sys.argv[1:] if argv is None else argv)
+    if args["sweep"]:
+        return sweep.main(args)
     try:
         with Store(args["db"], read_only=True) as store:  # never creates a database by typo
             run_id = resolve_run(store, args["run"], args["name"])

@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from evpipe.components.base import ConfigError, check_value
 from evpipe.scenarios import spec as scenario_spec
 from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
+from evpipe.sim import fast
 from evpipe.sim import kernel as K
 from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
 
@@ -56,16 +57,27 @@ def scenarios(cfg: DictConfig) -> list[scenario_spec.Scenario]:
 def validate(cfg: DictConfig) -> tuple[Model, list[scenario_spec.Scenario]]:
     """Check every simulation parameter of a config before any simulation runs."""
     check_value("sim.trace_dt_s", cfg.sim.trace_dt_s, _TRACE_META)
+    sim_path(cfg)
     return build_model(cfg), scenarios(cfg)
+
+
+def sim_path(cfg: DictConfig) -> str:
+    """The evaluation path `sim.path` (fast or forward; forward when the key is absent)."""
+    path = cfg.sim.get("path", "forward")
+    if path not in fast.PATHS:
+        raise ConfigError(f"sim.path={path!r}: must be one of {', '.join(fast.PATHS)}")
+    return path
 
 
 def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = False) -> SimResult:
     """Simulate every design over every configured scenario.
 
     `designs` has one row per design and one column per varied parameter (aliases ns, np, emf,
-    rg or dotted config paths). One design and a batch containing it give identical numbers.
+    rg or dotted config paths). One design and a batch containing it give identical numbers
+    (on the fast path to within its documented tolerance of the forward one, docs/performance.md).
     """
     model, scens = validate(cfg)
+    use_fast = sim_path(cfg) == "fast"
     designs = designs.reset_index(drop=True)
     params = param_matrix(model, designs)
     soc_pts, ocv_pts = model.ocv_table
@@ -77,9 +89,13 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
         n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
         kernel = abc_kernel if model.motor_kind == abc_kernel.KIND_ABC else K  # issue 6
-        out, scen_codes, tr = kernel.simulate_batch(
-            params, model.motor_kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
-            scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace, stride)
+        if use_fast and kernel is K and not want_trace:
+            out, scen_codes = fast.simulate_scenario(params, model.motor_kind, scen, soc_pts,
+                                                     ocv_pts)
+        else:
+            out, scen_codes, tr = kernel.simulate_batch(
+                params, model.motor_kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
+                scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace, stride)
         for code in np.unique(scen_codes[scen_codes > 0]):
             hit = (scen_codes == code) & (codes == 0)
             reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"

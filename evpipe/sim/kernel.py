@@ -15,6 +15,8 @@ from evpipe.components.battery import (
     charge_limit_a,
     current_for_power_a,
     discharge_limit_a,
+    ocv_segment,
+    ocv_slopes,
     open_circuit_v,
 )
 from evpipe.components.inverter import battery_power_w
@@ -64,25 +66,58 @@ TRACES = ("speed_ref_mps", "speed_mps", "soc", "current_a", "power_w", "torque_n
 FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER = 1, 2, 3
 
 KMH_100 = 100.0 / 3.6
+# A state counts as settled when the controller is frozen and the speed changes by less than
+# STEADY_UP_MPS2 up or STEADY_DOWN_MPS2 down (the slow fade of a power limit as the SoC falls).
+STEADY_UP_MPS2, STEADY_DOWN_MPS2 = 1e-6, 1e-3
+STEADY_STEPS = 20  # ... for this many steps in a row (a limit cycle at an envelope is not settled)
+STEADY_ERR = 1e-7  # m/s: a tracking error this small leaves the PID integrator frozen
+SKIP_SOC = 0.002  # largest SoC change advanced in one closed-form step
+NEVER = 1 << 62  # steady_from that disables the closed-form advance
+NG = 24  # motor-speed cells of the envelope bounds
+SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 
 
 @njit(cache=True)
-def _limits(p, kind, wm, voc):
-    """Drive and regen torque envelopes [N.m] at motor speed wm and pack OCV voc."""
+def drive_limit_nm(p, kind, wm, voc):
+    """Drive torque envelope [N.m] at motor speed wm and pack OCV voc."""
     ns, npar, rcell = p[NS], p[NP], p[RCELL]
     r_pack = ns * rcell / npar
     i_dis = discharge_limit_a(voc, ns, npar, rcell, p[ICELL_MAX], p[VCELL_MIN])
-    i_chg = charge_limit_a(voc, ns, npar, rcell, p[ICELL_CHG], p[VCELL_MAX])
-    eta = p[ETA_INV]
-    p_elec_max = eta * (voc - i_dis * r_pack) * i_dis
-    p_elec_chg = (voc + i_chg * r_pack) * i_chg / eta
+    p_elec_max = p[ETA_INV] * (voc - i_dis * r_pack) * i_dis
     x = p[POLES] * wm * (p[L_PH] - p[M_PH])
     v_avail = p[MOD_MAX] * voc / 2.0
-    t_drive = drive_torque_max_nm(kind, wm, v_avail, p_elec_max, p[PMAX], p[CMAX], p[WMAX],
-                                  p[WBAND], p[EMF], p[R_PH], x, p[IPH_MAX])
-    t_regen = regen_torque_max_nm(kind, wm, p_elec_chg, p[PMAX], p[CMAX], p[EMF], p[R_PH],
-                                  p[IPH_MAX])
-    return t_drive, t_regen
+    return drive_torque_max_nm(kind, wm, v_avail, p_elec_max, p[PMAX], p[CMAX], p[WMAX],
+                               p[WBAND], p[EMF], p[R_PH], x, p[IPH_MAX])
+
+
+@njit(cache=True)
+def regen_limit_nm(p, kind, wm, voc):
+    """Regen torque envelope [N.m, magnitude] at motor speed wm and pack OCV voc."""
+    ns, npar, rcell = p[NS], p[NP], p[RCELL]
+    r_pack = ns * rcell / npar
+    i_chg = charge_limit_a(voc, ns, npar, rcell, p[ICELL_CHG], p[VCELL_MAX])
+    p_elec_chg = (voc + i_chg * r_pack) * i_chg / p[ETA_INV]
+    return regen_torque_max_nm(kind, wm, p_elec_chg, p[PMAX], p[CMAX], p[EMF], p[R_PH],
+                               p[IPH_MAX])
+
+
+@njit(cache=True)
+def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
+    """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
+
+    Cell i is (i - 1, i] * wmax / NG. Both envelopes fall with speed, the drive envelope rises with
+    the OCV and the regen one is rising-then-falling in it, so the value at the cell's top speed and
+    at the ends of the SoC range bounds the envelope for any speed in the cell and SoC in range. A
+    demand inside the bound needs no envelope evaluation; the margin absorbs round-off.
+    """
+    voc_lo = open_circuit_v(soc_lo, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_lo, soc_pts, 0))
+    voc_hi = open_circuit_v(soc_hi, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_hi, soc_pts, 0))
+    dw = p[WMAX] / NG
+    for i in range(NG + 1):
+        w = i * dw
+        drive[i] = drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
+        regen[i] = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
+        regen[i] *= 1.0 - 1e-9
 
 
 @njit(cache=True)
@@ -95,7 +130,7 @@ def _net_full_force_n(p, kind, voc, grade, v):
     """Tractive force at full demand minus road load, at speed v [N]."""
     k_g = p[RG] / p[RW]
     wm = k_g * v
-    t_drive, _ = _limits(p, kind, wm, voc)
+    t_drive = drive_limit_nm(p, kind, wm, voc)
     return wheel_force_n(t_drive - p[B_VISC] * wm, k_g, p[ETA_G]) - _road_load(p, v, grade)
 
 
@@ -115,8 +150,14 @@ def _terminal_speed(p, kind, voc, grade):
 
 
 @njit(cache=True)
-def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, out, trace, stride):
-    """Advance one design over the reference trace; fill `out` (and `trace`); return a code."""
+def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_k, out, trace,
+                  stride, steady_from):
+    """Advance one design over the reference trace; fill `out` (and `trace`); return a code.
+
+    From step `steady_from` on (the reference is constant from there; NEVER disables it), a state
+    settled for STEADY_STEPS steps (speed and controller frozen) is advanced in closed form: every
+    power stays constant, the SoC moves at the current of its midpoint OCV, in chunks of SKIP_SOC.
+    """
     k_g = p[RG] / p[RW]
     m_eff = p[M_KG] + p[J_ROT] * k_g * k_g
     cap_as = p[CAP_AH] * 3600.0 * p[NP]
@@ -124,37 +165,55 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, ou
     roll_n = p[M_KG] * p[G] * p[CRR] * math.cos(grade)
     grade_n = p[M_KG] * p[G] * math.sin(grade)
     v, soc, integ, e_prev = v0, p[SOC0], 0.0, ref[0] - v0
-    out[:] = 0.0
-    out[O_KE0] = 0.5 * m_eff * v0 * v0
-    out[O_V10] = math.nan
-    out[O_T100] = math.nan
-    out[O_VMAXR] = v0
+    # Accumulators live in registers (locals), written to `out` once at the end.
+    e_chem = e_int = e_term = e_inv = e_cu = e_visc = e_gear = e_wpos = 0.0
+    e_roll = e_aero = e_grade = e_brake = dist = p_peak = max_err = sse = n_err = 0.0
+    v10 = t100 = math.nan
+    v_max = v0
     n = ref.shape[0] - 1
     code = 0
-    voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts)
-    for k in range(n):
-        voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts)
+    j = ocv_segment(soc, soc_pts, 0)
+    voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts, ocv_k, j)
+    drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
+    inv_dw = NG / p[WMAX]
+    soc_lo, soc_hi = 1.0, 0.0  # empty range: the bounds are built at the first step
+    k, calm = 0, 0
+    while k < n:
+        j = ocv_segment(soc, soc_pts, j)
+        voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts, ocv_k, j)
+        if not soc_lo <= soc <= soc_hi:
+            soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
+            envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
         wm = k_g * v
-        t_drive, t_regen = _limits(p, kind, wm, voc)
-        fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
-        t_regen *= fade
+        cell = min(int(wm * inv_dw) + 1, NG)
         drag_nm = p[B_VISC] * wm
         err = ref[k] - v
         if full_demand:
-            t_em = t_drive
+            t_em = drive_limit_nm(p, kind, wm, voc)
             f_fb = 0.0
+            frozen = True
         else:
             a_cmd = p[KP] * err + p[KI] * integ + p[KD] * (err - e_prev) / dt
             a_cmd = max(a_cmd, -p[BRAKE_MAX])
             f_dem = m_eff * a_cmd
             t_req = shaft_torque_nm(f_dem, k_g, p[ETA_G]) + drag_nm
-            t_em = min(max(t_req, -t_regen), t_drive)
+            # Only the envelope on the side of the demand can bind: evaluate just that one.
+            saturated_hi = False
+            t_em = t_req
+            if t_req > drive_lb[cell]:
+                t_drive = drive_limit_nm(p, kind, wm, voc)
+                t_em = min(t_req, t_drive)
+                saturated_hi = t_req > t_drive and err > 0.0
+            elif t_req < 0.0:
+                fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
+                if -t_req > regen_lb[cell] * fade:
+                    t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc) * fade)
             f_motor = wheel_force_n(t_em - drag_nm, k_g, p[ETA_G])
             f_fb = min(f_dem - f_motor, 0.0)
-            saturated_hi = t_req > t_drive and err > 0.0
             saturated_lo = a_cmd <= -p[BRAKE_MAX] and err < 0.0
             if not (saturated_hi or saturated_lo):
                 integ += err * dt
+            frozen = saturated_hi or saturated_lo or abs(err) <= STEADY_ERR
         e_prev = err
         f_motor = wheel_force_n(t_em - drag_nm, k_g, p[ETA_G])
         f_res = _road_load(p, v, grade)
@@ -174,63 +233,89 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, ou
         if not math.isfinite(current):
             code = FAIL_POWER
             break
-        soc -= current * dt / cap_as
+        h, steps = dt, 1
+        settled = frozen and -STEADY_DOWN_MPS2 * dt <= v_new - v <= STEADY_UP_MPS2 * dt
+        calm = calm + 1 if settled else 0
+        if k >= steady_from and calm >= STEADY_STEPS and trace.shape[0] == 0:
+            steps = _steady_steps(n - k, current, dt, cap_as)
+            h = steps * dt
+            soc_mid = soc - 0.5 * h * current / cap_as
+            voc = open_circuit_v(soc_mid, p[NS], soc_pts, ocv_pts, ocv_k,
+                                 ocv_segment(soc_mid, soc_pts, j))
+            current = current_for_power_a(p_term, voc, r_pack)
+        soc -= current * h / cap_as
         # Energy accounts.
         aero_n = f_res - roll_n - grade_n
-        out[O_ECHEM] += voc * current * dt
-        out[O_EINT] += current * current * r_pack * dt
-        out[O_ETERM] += p_term * dt
-        out[O_EINV] += (p_term - p_motor) * dt
-        out[O_ECU] += (p_motor - t_em * wm_mid) * dt
-        out[O_EVISC] += drag_nm * wm_mid * dt
-        out[O_EGEAR] += (p_shaft - p_wheel) * dt
-        out[O_EWPOS] += max(p_wheel, 0.0) * dt
-        out[O_EROLL] += roll_n * v_mid * dt
-        out[O_EAERO] += aero_n * v_mid * dt
-        out[O_EGRADE] += grade_n * v_mid * dt
-        out[O_EBRAKE] += -(f_other + f_res) * v_mid * dt
-        out[O_DIST] += v_mid * dt
-        out[O_PPEAK] = max(out[O_PPEAK], p_term)
-        out[O_MAXERR] = max(out[O_MAXERR], abs(err))
-        out[O_SSE] += err * err
-        out[O_NERR] += 1.0
+        e_chem += voc * current * h
+        e_int += current * current * r_pack * h
+        e_term += p_term * h
+        e_inv += (p_term - p_motor) * h
+        e_cu += (p_motor - t_em * wm_mid) * h
+        e_visc += drag_nm * wm_mid * h
+        e_gear += (p_shaft - p_wheel) * h
+        e_wpos += max(p_wheel, 0.0) * h
+        e_roll += roll_n * v_mid * h
+        e_aero += aero_n * v_mid * h
+        e_grade += grade_n * v_mid * h
+        e_brake += -(f_other + f_res) * v_mid * h
+        dist += v_mid * h
+        p_peak = max(p_peak, p_term)
+        max_err = max(max_err, abs(err))
+        sse += err * err * steps
+        n_err += steps
         t0 = k * dt
-        if t0 < 10.0 <= t0 + dt:
-            out[O_V10] = v + (v_new - v) * (10.0 - t0) / dt
-        if math.isnan(out[O_T100]) and v < KMH_100 <= v_new:
-            out[O_T100] = t0 + dt * (KMH_100 - v) / (v_new - v)
+        if t0 < 10.0 <= t0 + h:
+            v10 = v + (v_new - v) * (10.0 - t0) / dt
+        if math.isnan(t100) and v < KMH_100 <= v_new:
+            t100 = t0 + dt * (KMH_100 - v) / (v_new - v)
         if trace.shape[0] > 0 and k % stride == 0:
-            j = k // stride
-            trace[j, 0] = ref[k]
-            trace[j, 1] = v
-            trace[j, 2] = soc
-            trace[j, 3] = current
-            trace[j, 4] = p_term
-            trace[j, 5] = t_em
-            trace[j, 6] = wm
+            row = k // stride
+            trace[row, 0] = ref[k]
+            trace[row, 1] = v
+            trace[row, 2] = soc
+            trace[row, 3] = current
+            trace[row, 4] = p_term
+            trace[row, 5] = t_em
+            trace[row, 6] = wm
         v = v_new
-        out[O_VMAXR] = max(out[O_VMAXR], v)
+        v_max = max(v_max, v)
         if not (math.isfinite(v) and math.isfinite(soc)):
             code = FAIL_NONFINITE
             break
         if soc <= 0.0:
             code = FAIL_DEPLETED
             break
+        k += steps
     err = ref[n] - v
-    out[O_MAXERR] = max(out[O_MAXERR], abs(err))
-    out[O_SSE] += err * err
-    out[O_NERR] += 1.0
-    out[O_SOC] = soc
-    out[O_KE1] = 0.5 * m_eff * v * v
+    out[:] = 0.0
+    out[O_DIST], out[O_MAXERR], out[O_SSE], out[O_NERR] = dist, max(max_err, abs(err)), \
+        sse + err * err, n_err + 1.0
+    out[O_SOC], out[O_ETERM], out[O_EWPOS], out[O_PPEAK] = soc, e_term, e_wpos, p_peak
+    out[O_VMAXR], out[O_V10], out[O_T100] = v_max, v10, t100
+    out[O_ECHEM], out[O_EINT], out[O_EINV], out[O_ECU] = e_chem, e_int, e_inv, e_cu
+    out[O_EVISC], out[O_EGEAR], out[O_EROLL], out[O_EAERO] = e_visc, e_gear, e_roll, e_aero
+    out[O_EGRADE], out[O_EBRAKE] = e_grade, e_brake
+    out[O_KE0], out[O_KE1] = 0.5 * m_eff * v0 * v0, 0.5 * m_eff * v * v
     if full_demand:
         out[O_VTERM] = _terminal_speed(p, kind, voc, grade)
     return code
 
 
+@njit(cache=True)
+def _steady_steps(remaining, current, dt, cap_as):
+    """Steps a settled state may be advanced at once: the rest, or SKIP_SOC of charge."""
+    if current > 0.0:
+        return max(min(remaining, int(SKIP_SOC * cap_as / (current * dt))), 1)
+    return remaining
+
+
 @njit(cache=True, parallel=True)
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
-                   stride):
+                   stride, steady_from=NEVER):
     """Simulate every row of `params` over `ref` (sampled every dt) in parallel.
+
+    `steady_from`: first step from which a settled state may be advanced in closed form (the
+    fast path); the default keeps the reference forward simulation step by step.
 
     Returns (outputs[N, len(OUTPUTS)], codes[N], traces[N or 0, n_trace, len(TRACES)]).
     """
@@ -239,8 +324,9 @@ def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_p
     codes = np.zeros(n, dtype=np.int64)
     traces = np.full((n if n_trace > 0 else 0, n_trace, len(TRACES)), np.nan)
     empty = np.zeros((0, len(TRACES)))
+    ocv_k = ocv_slopes(soc_pts, ocv_pts)
     for i in prange(n):
         tr = traces[i] if n_trace > 0 else empty
         codes[i] = _simulate_one(params[i], kind, ref, dt, grade, v0, full_demand, soc_pts,
-                                 ocv_pts, out[i], tr, stride)
+                                 ocv_pts, ocv_k, out[i], tr, stride, steady_from)
     return out, codes, traces

@@ -1,0 +1,36 @@
+"""`make bench`: every benchmark in turn, each printing its table and JSON line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+BENCHMARKS = [
+    ["throughput.py", "--batch", "1", "100", "1000", "10000", "--json"],
+    ["latency.py"],
+    ["scaling.py"],
+    ["memory.py"],     # also the fast path's throughput at a batch of 100,000
+    ["peers.py"],
+    ["study.py"],      # the NSGA-II study wall time (issue 5's benchmark), when present
+    ["abc_nedc.py"],   # one NEDC with pmsm_abc (issue 6's benchmark), when present
+]
+
+
+def main() -> int:
+    failed = []
+    for script, *args in BENCHMARKS:
+        if not (HERE / script).exists():
+            print(f"== {script}: not present, skipped", flush=True)
+            continue
+        print(f"== {script} {' '.join(args)}", flush=True)
+        if subprocess.run([sys.executable, str(HERE / script), *args]).returncode:
+            failed.append(script)
+    if failed:
+        print(f"failed: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

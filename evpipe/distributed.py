@@ -1,0 +1,142 @@
+"""The `dask` evaluator backend: simulate a batch of designs on a Dask cluster.
+
+The driver (the process running the study) splits each batch into chunks, one Dask task per
+chunk; each worker runs `evpipe.simulate` on the resolved config it receives as a plain container
+and returns status and metrics. Only the driver touches the results database. Every simulated
+design is independent of the others in its batch, so the results are bit-identical to the serial
+backend's; each task also returns the worker's `evpipe.model_hash`, and a worker whose evpipe
+(code or config) differs from the driver's stops the study with a one-line error instead of
+storing other numbers.
+
+`evaluator.address` names the scheduler of a running cluster; empty or null starts a
+LocalCluster of `evaluator.n_workers` single-threaded worker processes on first use. The backend
+closes what it opened on `close()`, when it is garbage-collected, or at interpreter exit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import weakref
+
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+import evpipe
+from evpipe.components.base import ConfigError
+from evpipe.evaluate import STATUS_COLUMNS
+
+log = logging.getLogger(__name__)
+
+_worker_configs: dict[str, tuple[DictConfig, str]] = {}  # per worker: token -> (cfg, model_hash)
+
+
+def simulate_chunk(token: str, config: dict, designs: pd.DataFrame):
+    """Worker task: simulate `designs` under the config container; return the worker's model
+    hash, the per-design status frame and the long metrics (row positional in the chunk)."""
+    entry = _worker_configs.get(token)
+    if entry is None:  # one OmegaConf build per config and worker, not per task
+        cfg = OmegaConf.create(config)
+        entry = (cfg, evpipe.model_hash(cfg))
+        _worker_configs.clear()
+        _worker_configs[token] = entry
+    cfg, model_hash = entry
+    res = evpipe.simulate(cfg, designs)
+    return model_hash, res.designs[STATUS_COLUMNS], res.metrics
+
+
+def _positive(ev: DictConfig, key: str, kind=int) -> int | float:
+    """`evaluator.<key>` as a number > 0 (an integer for kind=int), else a one-line error."""
+    value = ev.get(key)
+    try:
+        number = kind(value)
+        valid = number > 0 and (kind is float or number == float(value))
+    except (TypeError, ValueError):
+        valid = False
+    if not valid:
+        what = "an integer >= 1" if kind is int else "a number > 0"
+        raise ConfigError(f"evaluator.{key}: must be {what}, got {value!r}")
+    return number
+
+
+class DaskBackend:
+    """Callable backend (designs -> status frame, long metrics) running on a Dask cluster."""
+
+    def __init__(self, cfg: DictConfig):
+        ev = cfg.evaluator
+        self.address = str(ev.get("address") or "")
+        self.n_workers = _positive(ev, "n_workers")
+        self.chunk_size = _positive(ev, "chunk_size")
+        self.timeout_s = _positive(ev, "timeout_s", float)
+        self.config = OmegaConf.to_container(cfg, resolve=True)
+        text = json.dumps(self.config, sort_keys=True, default=str)
+        self.token = hashlib.sha256(text.encode()).hexdigest()[:16]
+        self.model_hash = evpipe.model_hash(cfg)
+        self.client = self.cluster = None
+        self._finalizer = None
+
+    def __call__(self, designs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """Simulate in chunks spread evenly over the cluster's threads, results in row order."""
+        client = self._connect()
+        threads = max(sum(client.nthreads().values()), 1)
+        size = min(self.chunk_size, max(math.ceil(len(designs) / threads), 1))
+        starts = range(0, len(designs), size)
+        futures = [
+            client.submit(simulate_chunk, self.token, self.config,
+                          designs.iloc[s : s + size].reset_index(drop=True), pure=False)
+            for s in starts
+        ]
+        parts, metrics = [], []
+        for start, (model_hash, status, long) in zip(starts, client.gather(futures), strict=True):
+            if model_hash != self.model_hash:
+                raise ConfigError(
+                    f"evaluator.address={self.address}: a worker simulates another model "
+                    f"(model_hash {model_hash}, driver {self.model_hash}); install the driver's "
+                    "evpipe version on every worker"
+                )
+            parts.append(status)
+            metrics.append(long.assign(row=long["row"] + start))
+        return pd.concat(parts, ignore_index=True), pd.concat(metrics, ignore_index=True)
+
+    def _connect(self):
+        """The client, connecting (or starting the LocalCluster) on first use."""
+        if self.client is not None:
+            return self.client
+        from distributed import Client, LocalCluster
+
+        if self.address:
+            try:
+                self.client = Client(self.address, timeout=f"{self.timeout_s}s")
+                self.client.wait_for_workers(1, timeout=self.timeout_s)
+            except (OSError, TimeoutError) as exc:
+                if self.client is not None:
+                    self.client.close()
+                    self.client = None
+                reason = str(exc).strip().splitlines()[0] if str(exc).strip() else "timed out"
+                raise ConfigError(
+                    f"evaluator.address={self.address}: no Dask scheduler with a worker "
+                    f"within {self.timeout_s:g} s ({reason})"
+                ) from None
+        else:
+            self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1,
+                                        processes=True, dashboard_address=None,
+                                        scheduler_port=0)
+            self.client = Client(self.cluster)
+        self._finalizer = weakref.finalize(self, _shutdown, self.client, self.cluster)
+        log.info("dask evaluator: %s, %d worker(s)",
+                 self.address or "LocalCluster", len(self.client.nthreads()))
+        return self.client
+
+    def close(self) -> None:
+        """Close the client and the LocalCluster this backend started (idempotent)."""
+        if self._finalizer is not None:
+            self._finalizer()
+        self.client = self.cluster = None
+
+
+def _shutdown(client, cluster) -> None:
+    client.close()
+    if cluster is not None:
+        cluster.close()

@@ -1,0 +1,135 @@
+"""The reproduction report: verdicts follow from the numbers; the table and figures are made."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from evpipe import reproduce
+from evpipe.db import Store
+from evpipe.problem import Problem
+from evpipe.reproduce import Evidence
+from tests.conftest import compose_cfg
+
+
+def _never():
+    raise AssertionError("evidence is only needed for a missed number")
+
+
+def test_close_passes_inside_the_tolerance_without_evidence():
+    assert reproduce.close("q", 49.0, 50.3, 2.5, _never)["verdict"] == "pass"
+    assert reproduce.close("q", 49.0, 51.6, 2.5)["verdict"] == "fail"
+
+
+@pytest.mark.parametrize("inconsistent, verdict", [(True, "not reproducible"), (False, "fail")])
+def test_a_miss_is_not_reproducible_only_with_evidence(inconsistent, verdict):
+    row = reproduce.close("q", 0.13, 0.044, 0.01, lambda: Evidence(inconsistent, "because"))
+    assert row["verdict"] == verdict and row["reason"] == "because"
+
+
+def test_bands_and_ranges():
+    values = pd.Series([150.0, 190.0])
+    assert reproduce.inside("q", (146.8, 198.4), values)["verdict"] == "pass"
+    assert reproduce.inside("q", (151.1, 178.4), values)["verdict"] == "fail"
+    assert reproduce.spans("q", (4.92, 7.36), pd.Series([5.0, 7.2]), 0.25)["verdict"] == "pass"
+    assert reproduce.spans("q", (4.92, 7.36), pd.Series([5.8, 6.4]), 0.25)["verdict"] == "fail"
+
+
+@pytest.mark.parametrize("value, tolerance", [(150.8, 0.05), (158.72, 0.005), (1180.0, 0.5)])
+def test_exact_means_to_the_printed_digit(value, tolerance):
+    assert reproduce.printed(value) == pytest.approx(tolerance)
+
+
+@pytest.fixture(scope="module")
+def paper_cfg():
+    return compose_cfg("+experiment=paper_reproduction")
+
+
+def _numbers(cfg):
+    """A consistent synthetic result: every number the paper's, except where changed."""
+    p = cfg.reproduction.paper
+    designs = reproduce.named_designs(cfg)
+    wide = pd.DataFrame(designs).T.astype(float)
+    wide["battery_mass_kg"] = wide.ns * wide.np * cfg.cell.mass_kg
+    wide["nedc.distance_km"] = p.nedc_distance_km[0]
+    wide["nedc.max_speed_error_kmh"] = 1.0
+    wide["nedc.soc_drop"] = p.nedc_soc[0] - p.nedc_soc[1]
+    for label in ("optimum", "default"):
+        for metric in ("peak_power_kw", "soc_end"):
+            wide.loc[label, f"max_speed.{metric}"] = p[label][metric][0]
+    wide["acceleration.v10_kmh"] = p.optimum.v10_kmh[0]
+    wide["acceleration.vmax_kmh"] = p.optimum.vmax_kmh[0]
+    wide.loc["default", "acceleration.vmax_kmh"] = p.default.vmax_min_kmh + 1.0
+    front = pd.DataFrame({"feasible": [True, True], "battery_mass_kg": [150.8, 198.4],
+                          "max_speed.soc_end": [0.72, 0.75], "max_speed.peak_power_kw": [152, 170],
+                          "rg": [4.95, 7.3]})
+    return wide, front
+
+
+def _table(cfg, wide, front, evidence=lambda name: Evidence(True, name)):
+    paper = reproduce._paper(cfg, Problem.from_cfg(cfg))
+    return reproduce.verdict_table(paper, wide, front, 1180.0, evidence).set_index("quantity")
+
+
+def test_paper_numbers_pass_and_need_no_evidence(paper_cfg):
+    wide, front = _numbers(paper_cfg)
+    table = _table(paper_cfg, wide, front, evidence=lambda name: _never())
+    assert (table.verdict == "pass").all(), table[table.verdict != "pass"]
+
+
+def test_each_miss_gets_its_own_verdict(paper_cfg):
+    wide, front = _numbers(paper_cfg)
+    wide.loc["optimum", "acceleration.v10_kmh"] += 1.5      # beyond +- 1: a plain fail
+    wide["nedc.soc_drop"] = 0.044                            # evidence decides
+    table = _table(paper_cfg, wide, front, evidence=lambda name: Evidence(name != "soc_drop", name))
+    assert table.loc["optimum V10 [km/h]", "verdict"] == "fail"
+    assert table.loc["NEDC SoC drop, default", "verdict"] == "fail"
+    assert table.loc["NEDC SoC drop, default", "reason"] == "soc_drop"
+    assert (table.drop(index=["optimum V10 [km/h]", "NEDC SoC drop, default",
+                              "NEDC repeats down to SoC 0.2, default"]).verdict == "pass").all()
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("rep")
+    cfg = compose_cfg("+experiment=paper_reproduction", f"db.url=duckdb:///{tmp}/r.duckdb",
+                      f"reproduction.out_root={tmp}", f"optimizer.checkpoint_dir={tmp}/ckpt",
+                      "optimizer.pop_size=8", "optimizer.n_gen=2")
+    store = Store(cfg.db.url)
+    run_id = reproduce.main(cfg, store)
+    return store, run_id, tmp / run_id
+
+
+def test_report_is_written(report):
+    _, _, out = report
+    assert sorted(p.name for p in out.glob("fig*.png")) == [f"fig{n}.png" for n in range(14, 22)]
+    table = pd.read_csv(out / "verdicts.csv")
+    assert set(table.verdict) <= set(reproduce.VERDICTS) and len(table) >= 20
+    assert "![Fig. 15" in (out / "report.md").read_text()
+
+
+def test_verdicts_follow_the_printed_numbers(report):
+    table = pd.read_csv(report[2] / "verdicts.csv", keep_default_na=False)
+    plain = table[table.tolerance.str.startswith("+- ") & ~table.tolerance.str.contains("end")]
+    for row in plain.itertuples():
+        diff = abs(float(row.evpipe) - float(row.paper))
+        tol = float(row.tolerance[3:])
+        if abs(diff - tol) > 0.01 * max(tol, 1e-3):  # leave out rounding-close cases
+            assert (row.verdict == "pass") == (diff <= tol), row
+
+
+def test_inconsistent_numbers_carry_evpipe_evidence(report):
+    table = pd.read_csv(report[2] / "verdicts.csv", keep_default_na=False).set_index("quantity")
+    soc = table.loc["NEDC SoC drop, default"]
+    assert soc.verdict == "not reproducible" and "kWh" in soc.reason and "250 s" in soc.reason
+    missed = table[table.verdict != "pass"]
+    assert (missed.reason.str.len() > 0).all()
+
+
+def test_runs_are_stored(report):
+    store, run_id, _ = report
+    assert store.run(run_id)["mode"] == "simulate"
+    designs = store.designs(run_id)
+    assert len(designs) == 4
+    assert len(store.traces(int(designs.design_id.iloc[0]), "nedc")) > 1000
+    assert store.latest_run(experiment="paper_reproduction", mode="optimize") is not None
