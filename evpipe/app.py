@@ -72,7 +72,8 @@ def run_simulate(cfg: DictConfig, store, out_dir: Path) -> str:
     X, labels = design_points(cfg)
     run_id = store.start_run(**run_record(cfg))
     try:
-        wide = Evaluator(cfg, store, run_id, variables=list(X.columns))(X)
+        with Evaluator(cfg, store, run_id, variables=list(X.columns)) as evaluator:
+            wide = evaluator(X)
     except BaseException:
         store.finish_run(run_id, "failed")
         raise

@@ -4,9 +4,9 @@ The driver (the process running the study) splits each batch into chunks, one Da
 chunk; each worker runs `evpipe.simulate` on the resolved config it receives as a plain container
 and returns status and metrics. Only the driver touches the results database. Every simulated
 design is independent of the others in its batch, so the results are bit-identical to the serial
-backend's; each task also returns the worker's `evpipe.model_hash`, and a worker whose evpipe
-(code or config) differs from the driver's stops the study with a one-line error instead of
-storing other numbers.
+backend's. Each task also returns the worker's `evpipe.model_hash` of that config, so a worker
+whose evpipe code simulates differently from the driver's stops the study with a one-line error
+instead of storing other numbers.
 
 `evaluator.address` names the scheduler of a running cluster; empty or null starts a
 LocalCluster of `evaluator.n_workers` single-threaded worker processes on first use. The backend
@@ -92,9 +92,9 @@ class DaskBackend:
         for start, (model_hash, status, long) in zip(starts, client.gather(futures), strict=True):
             if model_hash != self.model_hash:
                 raise ConfigError(
-                    f"evaluator.address={self.address}: a worker simulates another model "
-                    f"(model_hash {model_hash}, driver {self.model_hash}); install the driver's "
-                    "evpipe version on every worker"
+                    f"evaluator=dask: a worker simulates another model (model_hash "
+                    f"{model_hash}, driver {self.model_hash}); install the driver's evpipe "
+                    "version on every worker"
                 )
             parts.append(status)
             metrics.append(long.assign(row=long["row"] + start))
@@ -102,32 +102,39 @@ class DaskBackend:
 
     def _connect(self):
         """The client, connecting (or starting the LocalCluster) on first use."""
-        if self.client is not None:
-            return self.client
+        if self.client is None:
+            self.client = self._remote() if self.address else self._local()
+            self._finalizer = weakref.finalize(self, _shutdown, self.client, self.cluster)
+            log.info("dask evaluator: %s, %d worker(s)", self.address or "LocalCluster",
+                     len(self.client.nthreads()))
+        return self.client
+
+    def _remote(self):
+        """A client of the scheduler at `address` that has at least one worker."""
+        from distributed import Client
+
+        client = None
+        try:
+            client = Client(self.address, timeout=f"{self.timeout_s}s")
+            client.wait_for_workers(1, timeout=self.timeout_s)
+        except (OSError, TimeoutError) as exc:
+            if client is not None:
+                client.close()
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else "timed out"
+            raise ConfigError(
+                f"evaluator.address={self.address}: no Dask scheduler with a worker within "
+                f"{self.timeout_s:g} s ({reason})"
+            ) from None
+        return client
+
+    def _local(self):
+        """A client of a new LocalCluster of single-threaded worker processes."""
         from distributed import Client, LocalCluster
 
-        if self.address:
-            try:
-                self.client = Client(self.address, timeout=f"{self.timeout_s}s")
-                self.client.wait_for_workers(1, timeout=self.timeout_s)
-            except (OSError, TimeoutError) as exc:
-                if self.client is not None:
-                    self.client.close()
-                    self.client = None
-                reason = str(exc).strip().splitlines()[0] if str(exc).strip() else "timed out"
-                raise ConfigError(
-                    f"evaluator.address={self.address}: no Dask scheduler with a worker "
-                    f"within {self.timeout_s:g} s ({reason})"
-                ) from None
-        else:
-            self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1,
-                                        processes=True, dashboard_address=None,
-                                        scheduler_port=0)
-            self.client = Client(self.cluster)
-        self._finalizer = weakref.finalize(self, _shutdown, self.client, self.cluster)
-        log.info("dask evaluator: %s, %d worker(s)",
-                 self.address or "LocalCluster", len(self.client.nthreads()))
-        return self.client
+        # ":0": any free port for the scheduler's HTTP server (8787 may belong to another cluster)
+        self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1,
+                                    processes=True, scheduler_port=0, dashboard_address=":0")
+        return Client(self.cluster)
 
     def close(self) -> None:
         """Close the client and the LocalCluster this backend started (idempotent)."""

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import evpipe
 from evpipe.components.base import ConfigError
-from evpipe.evaluate import Evaluator, make_backend
+from evpipe.evaluate import Evaluator, close_backend, make_backend
 from evpipe.optimize.algorithms import EVProblem, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
@@ -63,6 +63,8 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
         log.error("run %s failed: %s", run_id, exc)
         store.finish_run(run_id, "failed")
         raise
+    finally:
+        close_backend(backend)
     store.finish_run(run_id, "finished")
     checkpoint_path(cfg, run_id).unlink(missing_ok=True)  # a finished run cannot be resumed
     return run_id

@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from evpipe.db import Store, StoreError
 from evpipe.decision import DecisionError, declared_rules
 from evpipe.report import figures, sql
-from evpipe.report.data import Table, load_wide, mark_front, objectives_of
+from evpipe.report.data import Table, constraints_of, load_wide, mark_front, objectives_of
 from evpipe.report.document import FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import fmt, label, unit
 from evpipe.report.trace import select_and_trace
@@ -149,26 +149,38 @@ def fronts_figure(fronts: dict[str, pd.DataFrame], keys, picks: pd.DataFrame):
             for ax, (x, y) in zip(axes, pairs, strict=True):
                 ax.scatter(front.loc[feasible, x], front.loc[feasible, y], s=14, color=colour,
                            label=name, linewidths=0)
-                ax.scatter(front.loc[~feasible, x], front.loc[~feasible, y], s=30, marker="x",
-                           color=colour, label=f"{name} (infeasible)")
+                if not feasible.all():  # a front without feasible designs: its least infeasible
+                    ax.scatter(front.loc[~feasible, x], front.loc[~feasible, y], s=30,
+                               marker="x", color=colour, label=f"{name} (infeasible)")
                 ax.scatter(chosen[x], chosen[y], s=90, facecolors="none", edgecolors=colour,
                            linewidths=1.4, zorder=3)
                 ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = axes[0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 4))
+        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 2))
     return fig
 
 
 def _fronts(store: Store, jobs: pd.DataFrame, wides: dict, labels: dict[str, str], keys) -> dict:
     """label -> the Pareto set rows (stored, else computed) of every job that has designs."""
     out = {}
+    legends = _legends(jobs, labels)
     for rid, cfg in zip(jobs["run_id"], jobs["cfg"], strict=True):
         wide = wides[rid]
         if wide.empty or not set(keys) <= set(wide.columns):
             continue
         wide, _ = mark_front(store, rid, wide, objectives_of(cfg))
-        out[labels[rid]] = wide[wide["front"]]
+        out[legends[rid]] = wide[wide["front"]]
     return out
+
+
+def _legends(jobs: pd.DataFrame, labels: dict[str, str]) -> dict[str, str]:
+    """run_id -> `job N: key=value, ...` of its swept overrides."""
+    values = swept(jobs["overrides"])
+    return {
+        rid: ": ".join(filter(None, [labels[rid], ", ".join(
+            f"{k}={v}" for k, v in row.items() if v is not None)]))
+        for rid, (_, row) in zip(jobs["run_id"], values.iterrows(), strict=True)
+    }
 
 
 def _common_objectives(cfgs) -> list[str]:
@@ -187,24 +199,41 @@ def load_jobs(store: Store, sweep_dir: str) -> pd.DataFrame:
     return jobs
 
 
+def _jobs_frame(jobs: pd.DataFrame, labels: dict[str, str]) -> pd.DataFrame:
+    """The jobs table: label, job_num, the swept overrides as columns, then the counts."""
+    head = jobs.drop(columns=["cfg", "overrides"])
+    head.insert(0, "job", [labels[r] for r in jobs["run_id"]])
+    return pd.concat([head.iloc[:, :2], swept(jobs["overrides"]), head.iloc[:, 2:]], axis=1)
+
+
+def _front_blocks(fronts: dict, keys, picks: pd.DataFrame, out: Path) -> list:
+    """The fronts figure (saved next to the page), or why there is none."""
+    for old in out.glob("fronts.*"):
+        old.unlink()
+    if len(keys) < 2 or not fronts:
+        return [Para("No figure: the jobs share fewer than two objectives or have no front.")]
+    figures.save(fronts_figure(fronts, keys, picks), out, "fronts")
+    return [FigureRef("fronts", "Pareto set of every job on the objective pairs (as the "
+                      "paper's Fig. 18); each job's rule picks ringed")]
+
+
 def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "reports") -> Path:
     """Write the sweep's comparison page from the database alone; returns index.html's path."""
     jobs = load_jobs(store, sweep_dir)
     labels = job_labels(jobs)
     keys = _common_objectives(jobs["cfg"])
     loaded = {rid: load_wide(store, rid) for rid in jobs["run_id"]}
-    wides = {rid: wide for rid, (wide, _) in loaded.items()}
     variables = list(dict.fromkeys(v for _, names in loaded.values() for v in names))
     rules = list(dict.fromkeys(r for cfg in jobs["cfg"] for r in declared_rules(cfg)))
-    dialect = store.db.dialect
     shown = list(dict.fromkeys([*variables, *keys]))
-
-    head = jobs.drop(columns=["cfg", "overrides"])
-    head.insert(0, "job", [labels[r] for r in jobs["run_id"]])
-    head = pd.concat([head.iloc[:, :2], swept(jobs["overrides"]), head.iloc[:, 2:]], axis=1)
-    ranges = store.read_sql(ranges_sql(sweep_dir, shown, variables, dialect))
-    picks = store.read_sql(selections_sql(sweep_dir, rules, shown, variables, dialect))
+    limits = [k for cfg in jobs["cfg"] for k, _, _ in constraints_of(cfg)]
+    ranged = list(dict.fromkeys([*shown, *limits]))
+    spec = (variables, store.db.dialect)
+    ranges = ranges_sql(sweep_dir, ranged, *spec)
+    picks_sql = selections_sql(sweep_dir, rules, shown, *spec)
+    picks = store.read_sql(picks_sql)
     picks.insert(1, "job", [labels[r] for r in picks["run_id"]])
+    fronts = _fronts(store, jobs, {rid: w for rid, (w, _) in loaded.items()}, labels, keys)
 
     out = Path(out_root) / "sweeps" / "_".join(Path(sweep_dir).parts[-2:])
     out.mkdir(parents=True, exist_ok=True)
@@ -215,24 +244,15 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
              "job's own report: python -m evpipe.report run=<run_id>."),
         Heading(2, "Jobs", "jobs"),
         Table("table-jobs", "Jobs: swept overrides (parsed from runs.overrides) and designs "
-              "evaluated", jobs_sql(sweep_dir), head),
+              "evaluated", jobs_sql(sweep_dir), _jobs_frame(jobs, labels)),
         Heading(2, "Pareto fronts", "fronts"),
-    ]
-    fronts = _fronts(store, jobs, wides, labels, keys)
-    if len(keys) > 1 and fronts:
-        figures.save(fronts_figure(fronts, keys, picks), out, "fronts")
-        blocks.append(FigureRef("fronts", "Pareto set of every job on the objective pairs "
-                                "(as the paper's Fig. 18); each job's rule picks ringed"))
-    else:
-        blocks.append(Para("No figure: the jobs share fewer than two objectives or no front."))
-    blocks += [
+        *_front_blocks(fronts, keys, picks, out),
         Table("table-ranges", "Ranges over each job's stored Pareto set (like the paper's "
-              "Table 2): the query's MIN/MAX columns, one column per job",
-              ranges_sql(sweep_dir, shown, variables, dialect),
-              _ranges_frame(ranges, shown, labels)),
+              "Table 2): the query's MIN/MAX columns, one column per job", ranges,
+              _ranges_frame(store.read_sql(ranges), ranged, labels)),
         Heading(2, "Selections", "selections"),
-        Table("table-selections", "Every decision rule's pick (rank 1) in every job",
-              selections_sql(sweep_dir, rules, shown, variables, dialect), picks),
+        Table("table-selections", "Every decision rule's pick (rank 1) in every job", picks_sql,
+              picks),
     ]
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
     (out / "index.html").write_text(html(f"evpipe sweep {sweep_dir}", blocks), encoding="utf-8")
