@@ -19,9 +19,10 @@ from db_synth import PAIRS, batch, run_kwargs, two_studies
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
 from evpipe.db.schema import metadata, view_column
+from tests.conftest import readme_section
 
 HERE = Path(__file__).parent
-DOC = HERE.parent / "docs" / "database.md"
+DOC = readme_section("Results database")
 WRITER = HERE / "db_writer.py"
 PG_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 
@@ -396,7 +397,7 @@ def test_schema_view_and_cache_work_on_postgresql():
             readonly.read_sql("WITH x AS (DELETE FROM metrics RETURNING *) SELECT * FROM x")
         assert len(store.metrics()) == len(m)
         two_studies(store)
-        for sql in re.findall(r"```sql\n(.*?)```", DOC.read_text(), re.DOTALL):
+        for sql in re.findall(r"```sql\n(.*?)```", DOC, re.DOTALL):
             assert len(readonly.read_sql(sql)) >= 1, sql
         store.close()
         readonly.close()

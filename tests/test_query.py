@@ -16,10 +16,11 @@ from filelock import FileLock
 
 from evpipe.db import Store
 from evpipe.query import main
+from tests.conftest import readme_section
 
 HERE = Path(__file__).parent
-DOC = HERE.parent / "docs" / "database.md"
-DOC_QUERIES = re.findall(r"```sql\n(.*?)```", DOC.read_text(), re.DOTALL)
+DOC = readme_section("Results database")
+DOC_QUERIES = re.findall(r"```sql\n(.*?)```", DOC, re.DOTALL)
 SQL = "SELECT design_id, ns, emf, status, failure_reason FROM designs ORDER BY design_id"
 
 

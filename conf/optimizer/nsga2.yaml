@@ -1,5 +1,5 @@
 # NSGA-II (pymoo) with SBX crossover and polynomial mutation; integers by rounding repair.
-# The paper gives no population or generation count: see docs/optimisation.md for why these.
+# The paper gives no population or generation count: see the README, "Design optimisation", for why these.
 kind: nsga2
 pop_size: 100
 n_gen: 100

@@ -74,7 +74,7 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
 
     `designs` has one row per design and one column per varied parameter (aliases ns, np, emf,
     rg or dotted config paths). One design and a batch containing it give identical numbers
-    (on the fast path to within its documented tolerance of the forward one, docs/performance.md).
+    (on the fast path to within its documented tolerance of the forward one, README, "Performance").
     """
     model, scens = validate(cfg)
     use_fast = sim_path(cfg) == "fast"
