@@ -219,23 +219,205 @@ def rg_evidence(cfg: DictConfig, wide_optimum: pd.Series, problem: Problem, pape
                     "so no speed limit puts both inside the Vmax constraint")
 
 
-def front_evidence(front: pd.DataFrame, key: str) -> Evidence:
-    """The front's design lowest on `key` (battery mass or end SoC), which evpipe finds feasible.
+def _performance_only(cfg: DictConfig, names: tuple[str, ...]) -> DictConfig:
+    """`cfg` running only the named performance tests (no driving cycle): the scans below need
+    V10, Vmax and the 250 s test, not NEDC."""
+    out = cfg.copy()
+    with open_dict(out):
+        out.scenario = {}
+        out.performance = {k: v for k, v in cfg.performance.items() if k in names}
+    return out
 
-    A design lighter than every other is never dominated, so a front reaches down to the
-    lightest feasible pack, and lighter packs end the 250 s test at lower SoC.
-    """
-    row = front.loc[front[key].idxmin()]
-    why = ("the lightest feasible pack is always non-dominated (its mass is unbeaten), so the "
-           "paper's floor means its model rejects lighter packs, which evpipe's does not"
-           if key == "battery_mass_kg" else
-           "lighter packs end the 250 s test lower, so this floor follows the mass floor")
-    return Evidence(False, (
-        f"evpipe's front reaches {row['ns']:g}s{row['np']:g}p, Emf {row['emf']:.3g}, Rg "
-        f"{row['rg']:.3g}: {row['battery_mass_kg']:.1f} kg, V10 {row['acceleration.v10_kmh']:.1f}"
-        f" km/h, Vmax {row['acceleration.vmax_kmh']:.1f} km/h, peak "
-        f"{row['max_speed.peak_power_kw']:.1f} kW, end SoC {row['max_speed.soc_end']:.3f}, "
-        f"inside every constraint; {why}"))
+
+def _wide(cfg: DictConfig, X: pd.DataFrame) -> pd.DataFrame:
+    """`X` with its metrics as `<scenario>.<metric>` columns (one batch; failed designs NaN)."""
+    res = evpipe.simulate(cfg, X)
+    m = res.metrics.assign(key=res.metrics.scenario + "." + res.metrics.metric)
+    wide = m.pivot(index="row", columns="key", values="value").reindex(range(len(X)))
+    return pd.concat([X.reset_index(drop=True), wide.reset_index(drop=True)], axis=1)
+
+
+def light_packs(problem: Problem, cell_kg: float, floor_kg: float) -> list[tuple[int, int]]:
+    """The heaviest pack lighter than `floor_kg` for each np inside the problem's bounds.
+
+    For a given np, more cells in series give more battery power (Ns Np Imax OCV) for 0.5 kg a
+    cell on a 1.5 t car, so the pack under the floor with the best V10 is one of these."""
+    var = {v.name: v for v in problem.variables}
+    packs = []
+    for n_par in range(int(var["np"].low), int(var["np"].high) + 1):
+        ns = min(int(var["ns"].high), int(np.ceil(floor_kg / (n_par * cell_kg))) - 1)
+        while ns * n_par * cell_kg >= floor_kg:
+            ns -= 1
+        if ns >= var["ns"].low:
+            packs.append((ns, n_par))
+    return packs
+
+
+CMAX_GRID = np.arange(80.0, 302.0, 2.0)     # motor.torque_max_nm, N.m
+IMAX_GRID = np.arange(20.0, 102.0, 2.0)     # cell.current_max_a (and charge), A per cell
+LIGHT_EMF = (0.25, 0.5, 1.0, 1.5)           # N.m/A
+LIGHT_VMAX_MARGIN = (1.005, 1.01, 1.02, 1.04)  # Rg = wmax rw / (margin x c2's lower bound)
+
+
+def mass_floor_scan(cfg: DictConfig, designs: dict, problem: Problem, paper) -> pd.DataFrame:
+    """The paper's optimum and the packs under the front's floor as the torque limit Cmax (it
+    sets V10) and the per-cell current limit (it sets the peak battery power) vary.
+
+    One row per (cmax, imax) at which the light packs are simulated: every Cmax at the config's
+    current limit, and every pair of the Cmax x Imax grid that keeps the optimum's V10 at the
+    paper's value. Columns: the optimum's v10, vmax, peak_kw and soc_end, and light_v10, the best
+    V10 a pack under the floor reaches inside the Vmax constraint (NaN if none meets it), with
+    light_pack naming it, and light_feasible, how many light designs meet every constraint
+    (c1 and c2; their mass is under c3). Light packs: `light_packs`, Emf in LIGHT_EMF, and Rg
+    just inside the speed limit's Vmax bound (the most wheel torque the Vmax constraint
+    allows)."""
+    floor = float(paper.front_battery_mass_kg[0])
+    c2 = _band(problem, "acceleration.vmax_kmh")
+    var = {v.name: v for v in problem.variables}
+    imax0 = float(cfg.cell.current_max_a)
+    opt_cfg = _performance_only(cfg, ("acceleration", "max_speed"))
+    grid = [(c, i) for i in IMAX_GRID for c in CMAX_GRID]
+    grid += [(c, imax0) for c in CMAX_GRID if imax0 not in IMAX_GRID]
+    X = pd.DataFrame([{**designs["optimum"], "motor.torque_max_nm": c, "cell.current_max_a": i,
+                       "cell.charge_current_max_a": i} for c, i in grid])
+    o = _wide(opt_cfg, X)
+    pairs = pd.DataFrame({"cmax": o["motor.torque_max_nm"], "imax": o["cell.current_max_a"],
+                          "v10": o["acceleration.v10_kmh"], "vmax": o["acceleration.vmax_kmh"],
+                          "peak_kw": o["max_speed.peak_power_kw"],
+                          "soc_end": o["max_speed.soc_end"]})
+    v10, tol = paper.optimum.v10_kmh
+    pairs = pairs[(pairs.imax == imax0) | ((pairs.v10 - v10).abs() <= tol)].reset_index(drop=True)
+
+    speed_limit = cfg.motor.speed_max_rad_s * cfg.transmission.wheel_radius_m * 3.6
+    rgs = [float(np.clip(speed_limit / (m * c2[0]), var["rg"].low, var["rg"].high))
+           for m in LIGHT_VMAX_MARGIN]
+    emfs = [float(np.clip(e, var["emf"].low, var["emf"].high)) for e in LIGHT_EMF]
+    light = [(ns, n_par, e, rg) for ns, n_par in light_packs(problem, cfg.cell.mass_kg, floor)
+             for e in emfs for rg in rgs]
+    L = pd.DataFrame([{"ns": ns, "np": n_par, "emf": e, "rg": rg, "motor.torque_max_nm": c,
+                       "cell.current_max_a": i, "cell.charge_current_max_a": i, "pair": k}
+                      for k, (c, i) in enumerate(zip(pairs.cmax, pairs.imax, strict=True))
+                      for ns, n_par, e, rg in light])
+    w = _wide(_performance_only(cfg, ("acceleration",)), L.drop(columns="pair")).assign(
+        pair=L["pair"])
+    c1 = _band(problem, "acceleration.v10_kmh")
+    ok = w[(w["acceleration.vmax_kmh"] >= c2[0]) & (w["acceleration.vmax_kmh"] <= c2[1])]
+    feasible = ok[(ok["acceleration.v10_kmh"] >= c1[0]) & (ok["acceleration.v10_kmh"] <= c1[1])]
+    pairs["light_feasible"] = feasible.groupby("pair").size().reindex(pairs.index).fillna(0)
+    best = ok.loc[ok.groupby("pair")["acceleration.v10_kmh"].idxmax()].set_index("pair")
+    pairs["light_v10"] = best["acceleration.v10_kmh"].reindex(pairs.index)
+    kg = float(cfg.cell.mass_kg)
+    pairs["light_pack"] = [_pack_label(best.loc[k], kg) if k in best.index else ""
+                           for k in pairs.index]
+    return pairs
+
+
+def _pack_label(d: pd.Series, cell_kg: float) -> str:
+    return (f"{d['ns']:g}s{d['np']:g}p, {d['ns'] * d['np'] * cell_kg:.1f} kg, Emf {d['emf']:g}, "
+            f"Rg {d['rg']:.3g}")
+
+
+def mass_floor_evidence(pairs: pd.DataFrame, front: pd.DataFrame, problem: Problem, paper,
+                        current_a: float) -> Evidence:
+    """Does a Cmax or per-cell current limit make every pack under the paper's front floor
+    infeasible while the optimum keeps its V10, Vmax, peak power and end SoC?
+
+    `pairs` is `mass_floor_scan`'s table. The lightest feasible pack is never dominated (its mass
+    is unbeaten), so the paper's floor needs every lighter pack infeasible: their best V10 inside
+    the Vmax constraint below c1's lower bound. A pair that does so and keeps the optimum's four
+    numbers would reproduce the floor (a fail: evpipe's calibration misses it). The floor is
+    inconsistent with the optimum (not reproducible) when every pair keeping the optimum's four
+    numbers leaves a light design inside every constraint; a pair that does neither leaves it
+    undecided (a fail)."""
+    floor, top = (float(x) for x in paper.front_battery_mass_kg)
+    c1 = _band(problem, "acceleration.v10_kmh")
+    o = paper.optimum
+    near = {k: (pairs[k] - value).abs() <= tol for k, (value, tol) in
+            (("v10", o.v10_kmh), ("vmax", o.vmax_kmh), ("peak_kw", o.peak_power_kw),
+             ("soc_end", o.soc_end))}
+    keeps_v10 = near["v10"]
+    keeps_all = keeps_v10 & near["vmax"] & near["peak_kw"] & near["soc_end"]
+    excluded = ~(pairs["light_v10"] >= c1[0])  # NaN: no light pack meets the Vmax constraint
+    row = front.loc[front["battery_mass_kg"].idxmin()]
+    text = (f"evpipe's front reaches {row['ns']:g}s{row['np']:g}p ({row['battery_mass_kg']:.1f} "
+            f"kg, V10 {row['acceleration.v10_kmh']:.1f}, Vmax {row['acceleration.vmax_kmh']:.1f} "
+            f"km/h), inside every constraint, and the lightest feasible pack is never dominated; "
+            f"the paper's floor needs every pack under {floor:g} kg to miss V10 >= {c1[0]:g} "
+            f"inside the Vmax constraint (heaviest pack for each np, Emf "
+            f"{min(LIGHT_EMF):g}-{max(LIGHT_EMF):g}, Rg at the Vmax limit)")
+    if front["battery_mass_kg"].max() > top:
+        note = (f"; the front's top, {front['battery_mass_kg'].max():.1f} kg, is also above "
+                f"{top:g}, inside c3")
+    else:
+        note = ""
+    hit = pairs[keeps_all & excluded]
+    if len(hit):
+        h = hit.iloc[0]
+        return Evidence(False, (
+            f"{text}; Cmax = {h.cmax:g} N.m with {h.imax:g} A per cell would do it: the light "
+            f"packs' best V10 is {h.light_v10:.1f} km/h while the optimum keeps V10 {h.v10:.2f}, "
+            f"Vmax {h.vmax:.1f}, peak {h.peak_kw:.1f} kW, end SoC {h.soc_end:.3f}; evpipe's "
+            f"calibration does not use that value{note}"))
+    row0 = pairs[pairs.imax == current_a]
+    ex0 = row0[excluded.loc[row0.index]]
+    if len(ex0):
+        e = ex0.loc[ex0.cmax.idxmax()]
+        part1 = (f"scanning Cmax at {current_a:g} A per cell, they fall below {c1[0]:g} km/h only "
+                 f"for Cmax <= {e.cmax:g} N.m, where the optimum's V10 is {e.v10:.1f} km/h")
+    else:
+        part1 = (f"scanning Cmax at {current_a:g} A per cell, no Cmax in {CMAX_GRID[0]:g}-"
+                 f"{CMAX_GRID[-1]:g} N.m puts them below {c1[0]:g} km/h")
+    k0 = row0[keeps_v10.loc[row0.index]]
+    if len(k0):
+        w = k0.loc[k0.light_v10.idxmin()]
+        part1 += (f"; where the optimum keeps {o.v10_kmh[0]:g} +- {o.v10_kmh[1]:g} (Cmax "
+                  f"{k0.cmax.min():g}-{k0.cmax.max():g} N.m) a light pack reaches "
+                  f"{k0.light_v10.min():.1f}-{k0.light_v10.max():.1f} km/h ({w.light_pack})")
+    witnessed = pairs["light_feasible"] > 0
+    kv = pairs[keeps_v10]
+    scan = (f"scanning Cmax {CMAX_GRID[0]:g}-{CMAX_GRID[-1]:g} N.m with the per-cell limit "
+            f"{IMAX_GRID[0]:g}-{IMAX_GRID[-1]:g} A")
+    if not keeps_all.any():
+        return Evidence(False, f"{text}; {part1}; {scan}, no pair keeps the optimum's V10, "
+                               f"Vmax, peak power and end SoC together: the scan decides nothing"
+                               f"{note}")
+    open_ = pairs[keeps_all & ~witnessed]
+    if len(open_):
+        u = open_.iloc[0]
+        return Evidence(False, (
+            f"{text}; {part1}; {scan}, at Cmax = {u.cmax:g} N.m with {u.imax:g} A per cell the "
+            f"optimum keeps its numbers but no light design on the grid is inside every "
+            f"constraint (best V10 {u.light_v10:.1f} km/h) and none is shown infeasible "
+            f"either: undecided{note}"))
+    part2 = (f"{scan}, {int((witnessed & keeps_v10).sum())} of the {len(kv)} pairs that keep the "
+             f"optimum's V10 (all {int(keeps_all.sum())} that also keep its Vmax, peak power and "
+             f"end SoC) leave a light design inside every constraint, the light packs' best V10 "
+             f"there being {kv.light_v10.min():.1f}-{kv.light_v10.max():.1f} km/h")
+    return Evidence(True, f"{text}; {part1}; {part2}: no value reproduces the floor{note}")
+
+
+def soc_floor_evidence(front: pd.DataFrame, paper, mass_floor: Evidence) -> Evidence:
+    """Does the paper's end-SoC band follow from its mass band? evpipe's front restricted to
+    packs at or above the paper's mass floor: if its end SoC lies inside the paper's band, the
+    SoC floor is the mass floor's consequence and shares its verdict; otherwise a fail."""
+    floor = float(paper.front_battery_mass_kg[0])
+    lo_band, hi_band = (float(x) for x in paper.front_soc_end)
+    soc = front["max_speed.soc_end"]
+    heavy, light = soc[front["battery_mass_kg"] >= floor], soc[front["battery_mass_kg"] < floor]
+    below = (f"the {len(light)} designs under {floor:g} kg end at {light.min():.3f}-"
+             f"{light.max():.3f}" if len(light) else f"no design is under {floor:g} kg")
+    if not len(heavy):
+        return Evidence(False, f"evpipe's front has no design at or above {floor:g} kg; {below}")
+    lo, hi = float(heavy.min()), float(heavy.max())
+    text = (f"restricted to packs >= {floor:g} kg, evpipe's front ends the 250 s test at SoC "
+            f"{lo:.3f}-{hi:.3f}; {below}")
+    if lo_band <= lo and hi <= hi_band:
+        verdict = "not reproducible" if mass_floor.inconsistent else "fail"
+        return Evidence(mass_floor.inconsistent, (
+            f"{text}: inside {lo_band:g}-{hi_band:g}, so the SoC floor is the mass floor's "
+            f"consequence and shares its verdict ({verdict}, see the battery mass over the "
+            "front)"))
+    return Evidence(False, f"{text}: outside {lo_band:g}-{hi_band:g} even above the mass floor")
 
 
 def _band(problem: Problem, key: str) -> tuple[float, float]:
@@ -491,6 +673,11 @@ def _paper(cfg: DictConfig, problem: Problem) -> DictConfig:
 
 
 def _evidence(cfg, designs, wide, front, problem, paper) -> Callable[[str], Evidence]:
+    @functools.cache
+    def mass_floor() -> Evidence:
+        pairs = mass_floor_scan(cfg, designs, problem, paper)
+        return mass_floor_evidence(pairs, front, problem, paper, float(cfg.cell.current_max_a))
+
     def compute(name: str) -> Evidence:
         if name == "soc_drop":
             return soc_drop_evidence(cfg, designs["default"], wide.loc["default"], paper)
@@ -499,8 +686,10 @@ def _evidence(cfg, designs, wide, front, problem, paper) -> Callable[[str], Evid
         if name == "rg":
             return rg_evidence(cfg, wide.loc["optimum"], problem, paper)
         label, key = name.split("|")
-        if label == "front":
-            return front_evidence(front, key)
+        if name == "front|battery_mass_kg":
+            return mass_floor()
+        if name == "front|max_speed.soc_end":
+            return soc_floor_evidence(front, paper, mass_floor())
         return named_design_evidence(cfg, designs, label, key, problem, paper)
 
     return compute

@@ -89,6 +89,88 @@ def test_each_miss_gets_its_own_verdict(paper_cfg):
                               "NEDC repeats down to SoC 0.2, default"]).verdict == "pass").all()
 
 
+def test_light_packs_are_the_heaviest_under_the_floor(paper_cfg):
+    problem = Problem.from_cfg(paper_cfg)
+    kg = paper_cfg.cell.mass_kg
+    packs = reproduce.light_packs(problem, kg, 146.8)
+    assert [n_par for _, n_par in packs] == list(range(1, 11))
+    assert (98, 3) in packs and (73, 4) in packs and (59, 5) in packs
+    for ns, n_par in packs:
+        assert ns * n_par * kg < 146.8
+        assert ns == 100 or (ns + 1) * n_par * kg >= 146.8
+
+
+def _front_rows(masses, socs, v10=55.1, vmax=115.0):
+    return pd.DataFrame({"ns": [62] * len(masses), "np": [3] * len(masses),
+                         "battery_mass_kg": masses, "max_speed.soc_end": socs,
+                         "acceleration.v10_kmh": v10, "acceleration.vmax_kmh": vmax})
+
+
+def _pairs(paper, light_v10, cmax=(130.0, 132.0, 134.0), imax=47.0):
+    """A mass-floor scan table: the optimum at its paper numbers at each Cmax."""
+    o = paper.optimum
+    return pd.DataFrame({"cmax": list(cmax), "imax": imax, "v10": o.v10_kmh[0],
+                         "vmax": o.vmax_kmh[0], "peak_kw": o.peak_power_kw[0],
+                         "soc_end": o.soc_end[0], "light_v10": list(light_v10),
+                         "light_pack": "98s3p, 145.8 kg, Emf 1, Rg 6.33",
+                         "light_feasible": [int(55 <= v <= 65) for v in light_v10]})
+
+
+def test_mass_floor_is_not_reproducible_when_light_packs_keep_up(paper_cfg):
+    problem = Problem.from_cfg(paper_cfg)
+    paper = reproduce._paper(paper_cfg, problem)
+    front = _front_rows([92.3, 150.8], [0.68, 0.73])
+    # far from the optimum: a Cmax that excludes the light packs but loses the optimum's V10
+    slow = _pairs(paper, [50.0], cmax=(110.0,)).assign(v10=49.4)
+    pairs = pd.concat([slow, _pairs(paper, [61.0, 61.8, 62.5])], ignore_index=True)
+    ev = reproduce.mass_floor_evidence(pairs, front, problem, paper, 47.0)
+    assert ev.inconsistent
+    assert "Cmax <= 110 N.m, where the optimum's V10 is 49.4" in ev.reason
+    assert "61.0-62.5 km/h" in ev.reason and "no value reproduces the floor" in ev.reason
+
+
+@pytest.mark.parametrize("light", [50.0, float("nan")])  # nan: no light pack meets Vmax
+def test_mass_floor_fails_when_a_value_would_reproduce_it(paper_cfg, light):
+    problem = Problem.from_cfg(paper_cfg)
+    paper = reproduce._paper(paper_cfg, problem)
+    pairs = _pairs(paper, [light, 61.8, 62.5], cmax=(128.0, 132.0, 134.0), imax=45.0)
+    ev = reproduce.mass_floor_evidence(pairs, _front_rows([92.3], [0.68]), problem, paper, 45.0)
+    assert not ev.inconsistent and "Cmax = 128 N.m with 45 A per cell would do it" in ev.reason
+
+
+def test_mass_floor_needs_the_optimum_kept_on_all_four_numbers(paper_cfg):
+    problem = Problem.from_cfg(paper_cfg)
+    paper = reproduce._paper(paper_cfg, problem)
+    pairs = _pairs(paper, [50.0, 61.8], cmax=(128.0, 132.0))
+    pairs.loc[0, "peak_kw"] = paper.optimum.peak_power_kw[0] + 3.0  # beyond +- 2.5
+    ev = reproduce.mass_floor_evidence(pairs, _front_rows([92.3], [0.68]), problem, paper, 47.0)
+    assert ev.inconsistent
+
+
+def test_mass_floor_is_undecided_without_a_feasible_light_design(paper_cfg):
+    problem = Problem.from_cfg(paper_cfg)
+    paper = reproduce._paper(paper_cfg, problem)
+    pairs = _pairs(paper, [61.8, 66.0], cmax=(132.0, 134.0))  # 66: above c1, nothing shown
+    ev = reproduce.mass_floor_evidence(pairs, _front_rows([92.3], [0.68]), problem, paper, 47.0)
+    assert not ev.inconsistent and "undecided" in ev.reason and "Cmax = 134 N.m" in ev.reason
+
+
+@pytest.mark.parametrize("mass_inconsistent", [True, False])
+def test_soc_floor_follows_the_mass_floor(paper_cfg, mass_inconsistent):
+    paper = paper_cfg.reproduction.paper
+    front = _front_rows([92.3, 120.0, 150.8, 198.4], [0.677, 0.70, 0.723, 0.746])
+    ev = reproduce.soc_floor_evidence(front, paper, Evidence(mass_inconsistent, "mass"))
+    assert ev.inconsistent == mass_inconsistent
+    assert "0.723-0.746" in ev.reason and "mass floor's consequence" in ev.reason
+
+
+def test_soc_floor_fails_on_its_own_above_the_mass_floor(paper_cfg):
+    paper = paper_cfg.reproduction.paper
+    front = _front_rows([92.3, 150.8, 198.4], [0.677, 0.700, 0.746])
+    ev = reproduce.soc_floor_evidence(front, paper, Evidence(True, "mass"))
+    assert not ev.inconsistent and "0.700-0.746" in ev.reason and "outside" in ev.reason
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rep")
