@@ -7,7 +7,6 @@ with the paper. All record their runs and every evaluated design in the results 
 
 from __future__ import annotations
 
-import logging
 import sys
 from pathlib import Path
 
@@ -26,7 +25,6 @@ from evpipe.problem import Problem
 from evpipe.runinfo import run_record
 from evpipe.scenarios.cycles import CycleError
 
-log = logging.getLogger("evpipe")
 #: The config tree lives at the project root, next to the package (editable install).
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 #: Errors in the user's input or environment: shown as one line, exit status 2.
@@ -74,6 +72,9 @@ def run_simulate(cfg: DictConfig, store, out_dir: Path) -> str:
     try:
         with Evaluator(cfg, store, run_id, variables=list(X.columns)) as evaluator:
             wide = evaluator(X)
+    except KeyboardInterrupt:
+        store.finish_run(run_id, "interrupted")
+        raise
     except BaseException:
         store.finish_run(run_id, "failed")
         raise
