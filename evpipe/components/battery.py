@@ -18,13 +18,13 @@ class Battery:
     internal_resistance_ohm: float = param(0.0, 0.0, 0.1, "ohm", "DC resistance of one cell")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ocv_slopes(soc_points, ocv_v):
     """Slope of each segment of the cell's OCV table [V per unit SoC] (computed once per batch)."""
     return (ocv_v[1:] - ocv_v[:-1]) / (soc_points[1:] - soc_points[:-1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ocv_segment(soc, soc_points, j):
     """Index of the table segment holding soc, hunted from a previous index j.
 
@@ -38,7 +38,7 @@ def ocv_segment(soc, soc_points, j):
     return j
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def open_circuit_v(soc, n_series, soc_points, ocv_v, slopes, j):
     """Pack open-circuit voltage [V]: np.interp of the cell table on segment j (clamped ends)."""
     if soc <= soc_points[0]:
@@ -48,7 +48,7 @@ def open_circuit_v(soc, n_series, soc_points, ocv_v, slopes, j):
     return n_series * (slopes[j] * (soc - soc_points[j]) + ocv_v[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def discharge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_max_a, v_cell_min_v):
     """Largest pack current: the per-cell limit, and the cut-off voltage through the resistance."""
     i_max = n_parallel * i_cell_max_a
@@ -58,7 +58,7 @@ def discharge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_max_a, v_c
     return i_max
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def charge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_chg_a, v_cell_max_v):
     """Largest charging current magnitude: per-cell limit and charge cut-off voltage."""
     i_max = n_parallel * i_cell_chg_a
@@ -68,7 +68,7 @@ def charge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_chg_a, v_cell
     return i_max
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def current_for_power_a(power_w, voc_v, r_pack_ohm):
     """Pack current delivering terminal power P = (Voc - I R) I; NaN when beyond the battery."""
     if r_pack_ohm <= 0.0:

@@ -17,7 +17,7 @@ class Inverter:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def battery_power_w(motor_power_w, efficiency):
     """Battery-side power for a motor-side power: losses both ways (eq. 2 read as nu < 1)."""
     if motor_power_w >= 0.0:

@@ -49,13 +49,13 @@ class Motor:
             )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def speed_taper(wm, wmax, band):
     """1 below wmax - band, falling linearly to 0 at wmax: the speed limit as a torque limit."""
     return min(max((wmax - wm) / band, 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def copper_coeff(kind, emf, r):
     """k in P_copper = k T^2 for the dq reading (zero for the phasor reading)."""
     if kind == 0:
@@ -63,13 +63,13 @@ def copper_coeff(kind, emf, r):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def electric_power_w(kind, torque_nm, wm, emf, r):
     """Motor terminal power for an electromagnetic torque at a speed."""
     return torque_nm * wm + copper_coeff(kind, emf, r) * torque_nm * torque_nm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _torque_for_power(p_w, wm, k):
     """Largest T >= 0 with T wm + k T^2 <= p_w."""
     if p_w <= 0.0:
@@ -79,7 +79,7 @@ def _torque_for_power(p_w, wm, k):
     return (-wm + math.sqrt(wm * wm + 4.0 * k * p_w)) / (2.0 * k)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _voltage_torque_foc(wm, v_avail, emf, r, x):
     """Torque at which |E + (R + jX) i_q| reaches the available phase amplitude (i_d = 0)."""
     e = emf * wm
@@ -92,7 +92,7 @@ def _voltage_torque_foc(wm, v_avail, emf, r, x):
     return 1.5 * emf * i
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _phasor_power_w(wm, v_avail, emf, r, x):
     """Pe = 1.5 Re(V I*) with V = v_avail in phase with E and I = (V - E) / (R + jX)."""
     z2 = r * r + x * x
@@ -101,7 +101,7 @@ def _phasor_power_w(wm, v_avail, emf, r, x):
     return 1.5 * v_avail * (v_avail - emf * wm) * r / z2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drive_torque_max_nm(kind, wm, v_avail, p_elec_max_w, pmax, cmax, wmax, band, emf, r, x,
                         i_phase_max):
     """Electromagnetic torque available for traction at speed wm [N.m, >= 0]."""
@@ -117,7 +117,7 @@ def drive_torque_max_nm(kind, wm, v_avail, p_elec_max_w, pmax, cmax, wmax, band,
     return max(t, 0.0) * speed_taper(wm, wmax, band)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def regen_torque_max_nm(kind, wm, p_elec_chg_max_w, pmax, cmax, emf, r, i_phase_max):
     """Magnitude of the braking torque the motor can generate at speed wm [N.m, >= 0]."""
     t = cmax

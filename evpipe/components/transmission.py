@@ -16,7 +16,7 @@ class Transmission:
     wheel_radius_m: float = param(0.28, 0.1, 1.0, "m", "wheel radius r_w")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def wheel_force_n(shaft_torque_nm, ratio_per_m, efficiency):
     """Tractive force from the shaft torque; losses oppose the power flow in both directions."""
     if shaft_torque_nm >= 0.0:
@@ -24,7 +24,7 @@ def wheel_force_n(shaft_torque_nm, ratio_per_m, efficiency):
     return shaft_torque_nm * ratio_per_m / efficiency
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def shaft_torque_nm(force_n, ratio_per_m, efficiency):
     """Inverse of `wheel_force_n`: the shaft torque that delivers a tractive force."""
     if force_n >= 0.0:

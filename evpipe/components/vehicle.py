@@ -20,7 +20,7 @@ class Vehicle:
     gravity_mps2: float = param(9.81, 9.0, 10.5, "m/s2", "gravitational acceleration g")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def road_load_n(speed_mps, mass_kg, crr, grade_rad, rho, area_m2, cd, g):
     """Rolling, grade and aerodynamic resistance M g (Crr cos a + sin a) + rho A Cd v^2 / 2 [N]."""
     return (

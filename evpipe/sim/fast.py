@@ -40,7 +40,7 @@ TRAJECTORY_PARAMS = (K.M_KG, K.AREA, K.CD, K.CRR, K.RHO, K.G, K.KP, K.KI, K.KD, 
 (S_MAXERR, S_SSE, S_NERR, S_VMAX, S_V10, S_T100, S_VEND) = range(7)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
     """The forward kernel's speed for a design with moving mass m_eff whose envelopes never bind.
 
@@ -77,7 +77,7 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
     stats[S_VMAX], stats[S_V10], stats[S_T100], stats[S_VEND] = v_max, v10, t100, v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _active_steps(speed_a, speed_b, accel_a, accel_b):
     """Steps where either node moves or demands traction (standstill without demand is inert)."""
     n = accel_a.shape[0]
@@ -88,7 +88,7 @@ def _active_steps(speed_a, speed_b, accel_a, accel_b):
     return np.nonzero(keep)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _demand_frontier(speed_a, speed_b, accel_a, accel_b):
     """Points (speed, acceleration demand) below both nodes that no other such point dominates.
 
@@ -108,7 +108,7 @@ def _demand_frontier(speed_a, speed_b, accel_a, accel_b):
     return v[idx], a[idx]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _surely_saturates(p, kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
     """True when the drive envelope, even at the pass's highest OCV, misses a frontier point."""
     k_g = p[K.RG] / p[K.RW]
@@ -123,7 +123,7 @@ def _surely_saturates(p, kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_a, stats_b, out):
     """Quasi-static pass of one design along the interpolated trajectory; fill `out`, return code.
 
@@ -218,7 +218,7 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     return 0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
     """Quasi-static pass of designs with m_eff in [m_a, m_b] over a tracked trace.
 

@@ -19,9 +19,8 @@ from evpipe.components.battery import (
     ocv_slopes,
     open_circuit_v,
 )
-from evpipe.components.inverter import battery_power_w
-from evpipe.components.motor import drive_torque_max_nm, electric_power_w, regen_torque_max_nm
-from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
+from evpipe.components.motor import copper_coeff, drive_torque_max_nm, regen_torque_max_nm
+from evpipe.components.transmission import wheel_force_n
 from evpipe.components.vehicle import road_load_n
 
 # Column order of the parameter matrix (one row per design). Kept in this file so that a change
@@ -77,7 +76,7 @@ NG = 24  # motor-speed cells of the envelope bounds
 SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drive_limit_nm(p, kind, wm, voc):
     """Drive torque envelope [N.m] at motor speed wm and pack OCV voc."""
     ns, npar, rcell = p[NS], p[NP], p[RCELL]
@@ -90,7 +89,7 @@ def drive_limit_nm(p, kind, wm, voc):
                                p[WBAND], p[EMF], p[R_PH], x, p[IPH_MAX])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def regen_limit_nm(p, kind, wm, voc):
     """Regen torque envelope [N.m, magnitude] at motor speed wm and pack OCV voc."""
     ns, npar, rcell = p[NS], p[NP], p[RCELL]
@@ -101,7 +100,7 @@ def regen_limit_nm(p, kind, wm, voc):
                                p[IPH_MAX])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
     """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
 
@@ -120,12 +119,12 @@ def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, reg
         regen[i] *= 1.0 - 1e-9
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _road_load(p, v, grade):
     return road_load_n(v, p[M_KG], p[CRR], grade, p[RHO], p[AREA], p[CD], p[G])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _net_full_force_n(p, kind, voc, grade, v):
     """Tractive force at full demand minus road load, at speed v [N]."""
     k_g = p[RG] / p[RW]
@@ -134,7 +133,7 @@ def _net_full_force_n(p, kind, voc, grade, v):
     return wheel_force_n(t_drive - p[B_VISC] * wm, k_g, p[ETA_G]) - _road_load(p, v, grade)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _terminal_speed(p, kind, voc, grade):
     """Top speed under sustained full demand: root of the steady force balance (bisection)."""
     if _net_full_force_n(p, kind, voc, grade, 0.0) <= 0.0:
@@ -149,7 +148,40 @@ def _terminal_speed(p, kind, voc, grade):
     return 0.5 * (v_lo + v_hi)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def _drive_step_nm(kind, wm, v_avail, p_elec_max, pmax, cmax, wmax, band, emf, r, poles, l_net,
+                   t_iph, k_cu, two_k):
+    """`drive_limit_nm` inlined, with the design's constants hoisted (bit-identical results)."""
+    t = cmax
+    if wm > 1e-9:
+        t = min(t, pmax / wm)
+    # _torque_for_power
+    if p_elec_max <= 0.0:
+        t = min(t, 0.0)
+    elif k_cu > 0.0:
+        t = min(t, (-wm + math.sqrt(wm * wm + 4.0 * k_cu * p_elec_max)) / two_k)
+    elif wm > 1e-9:
+        t = min(t, p_elec_max / wm)
+    x = poles * wm * l_net
+    if kind == 0:
+        # _voltage_torque_foc
+        e = emf * wm
+        t = min(t, t_iph)
+        if e >= v_avail:
+            t = 0.0
+        else:
+            z2 = r * r + x * x
+            if z2 > 0.0:
+                i = (-e * r + math.sqrt(e * e * r * r - z2 * (e * e - v_avail * v_avail))) / z2
+                t = min(t, 1.5 * emf * i)
+    elif wm > 1e-9:
+        z2 = r * r + x * x
+        if z2 > 0.0:
+            t = min(t, max(1.5 * v_avail * (v_avail - emf * wm) * r / z2, 0.0) / wm)
+    return max(t, 0.0) * min(max((wmax - wm) / band, 0.0), 1.0)
+
+
+@njit(cache=True, error_model="numpy")
 def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_k, out, trace,
                   stride, steady_from):
     """Advance one design over the reference trace; fill `out` (and `trace`); return a code.
@@ -157,13 +189,34 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
     From step `steady_from` on (the reference is constant from there; NEVER disables it), a state
     settled for STEADY_STEPS steps (speed and controller frozen) is advanced in closed form: every
     power stays constant, the SoC moves at the current of its midpoint OCV, in chunks of SKIP_SOC.
+
+    Everything constant per design is computed once here, divisions on the step's dependency
+    chain are multiplications by hoisted reciprocals, and the drive envelope is inlined.
     """
     k_g = p[RG] / p[RW]
     m_eff = p[M_KG] + p[J_ROT] * k_g * k_g
     cap_as = p[CAP_AH] * 3600.0 * p[NP]
-    r_pack = p[NS] * p[RCELL] / p[NP]
+    ns, npar, rcell = p[NS], p[NP], p[RCELL]
+    r_pack = ns * rcell / npar
     roll_n = p[M_KG] * p[G] * p[CRR] * math.cos(grade)
     grade_n = p[M_KG] * p[G] * math.sin(grade)
+    f_static = p[M_KG] * p[G] * (p[CRR] * math.cos(grade) + math.sin(grade))
+    aero_k = 0.5 * p[RHO] * p[AREA] * p[CD]
+    eta_g, eta_inv, b_visc = p[ETA_G], p[ETA_INV], p[B_VISC]
+    kge = k_g * eta_g
+    kp, ki, kd, brake_max = p[KP], p[KI], p[KD], p[BRAKE_MAX]
+    has_kd = kd != 0.0
+    fades = p[V_REGEN] > 0.0
+    v_regen = p[V_REGEN]
+    # Drive envelope constants.
+    i_cell_max_pack, v_min_pack = npar * p[ICELL_MAX], ns * p[VCELL_MIN]
+    mod_half = p[MOD_MAX] * 0.5
+    pmax, cmax, wmax, band = p[PMAX], p[CMAX], p[WMAX], p[WBAND]
+    emf, r_ph, poles, l_net = p[EMF], p[R_PH], p[POLES], p[L_PH] - p[M_PH]
+    t_iph = 1.5 * emf * p[IPH_MAX]
+    k_cu = copper_coeff(kind, emf, r_ph)
+    two_k = 2.0 * k_cu
+    want_trace = trace.shape[0] > 0
     v, soc, integ, e_prev = v0, p[SOC0], 0.0, ref[0] - v0
     # Accumulators live in registers (locals), written to `out` once at the end.
     e_chem = e_int = e_term = e_inv = e_cu = e_visc = e_gear = e_wpos = 0.0
@@ -173,50 +226,64 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
     n = ref.shape[0] - 1
     code = 0
     j = ocv_segment(soc, soc_pts, 0)
-    voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts, ocv_k, j)
+    voc = open_circuit_v(soc, ns, soc_pts, ocv_pts, ocv_k, j)
     drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
-    inv_dw = NG / p[WMAX]
+    inv_dw = NG / wmax
     soc_lo, soc_hi = 1.0, 0.0  # empty range: the bounds are built at the first step
     k, calm = 0, 0
     while k < n:
         j = ocv_segment(soc, soc_pts, j)
-        voc = open_circuit_v(soc, p[NS], soc_pts, ocv_pts, ocv_k, j)
+        voc = open_circuit_v(soc, ns, soc_pts, ocv_pts, ocv_k, j)
         if not soc_lo <= soc <= soc_hi:
             soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
             envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
         wm = k_g * v
         cell = min(int(wm * inv_dw) + 1, NG)
-        drag_nm = p[B_VISC] * wm
+        drag_nm = b_visc * wm
         err = ref[k] - v
         if full_demand:
-            t_em = drive_limit_nm(p, kind, wm, voc)
+            i_dis = i_cell_max_pack
+            if r_pack > 0.0:
+                i_dis = min(i_dis, max(voc - v_min_pack, 0.0) / r_pack)
+            t_em = _drive_step_nm(kind, wm, mod_half * voc,
+                                  eta_inv * (voc - i_dis * r_pack) * i_dis, pmax, cmax, wmax,
+                                  band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k)
             f_fb = 0.0
             frozen = True
         else:
-            a_cmd = p[KP] * err + p[KI] * integ + p[KD] * (err - e_prev) / dt
-            a_cmd = max(a_cmd, -p[BRAKE_MAX])
+            # kd = 0: the derivative term is a signed zero, 0 * (err - e_prev); skip the division.
+            d_term = kd * (err - e_prev) / dt if has_kd else 0.0 * (err - e_prev)
+            a_cmd = kp * err + ki * integ + d_term
+            a_cmd = max(a_cmd, -brake_max)
             f_dem = m_eff * a_cmd
-            t_req = shaft_torque_nm(f_dem, k_g, p[ETA_G]) + drag_nm
+            t_req = (f_dem / kge if f_dem >= 0.0 else f_dem * eta_g / k_g) + drag_nm
             # Only the envelope on the side of the demand can bind: evaluate just that one.
             saturated_hi = False
             t_em = t_req
             if t_req > drive_lb[cell]:
-                t_drive = drive_limit_nm(p, kind, wm, voc)
+                i_dis = i_cell_max_pack
+                if r_pack > 0.0:
+                    i_dis = min(i_dis, max(voc - v_min_pack, 0.0) / r_pack)
+                t_drive = _drive_step_nm(kind, wm, mod_half * voc,
+                                         eta_inv * (voc - i_dis * r_pack) * i_dis, pmax, cmax,
+                                         wmax, band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k)
                 t_em = min(t_req, t_drive)
                 saturated_hi = t_req > t_drive and err > 0.0
             elif t_req < 0.0:
-                fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
+                fade = min(v / v_regen, 1.0) if fades else 1.0
                 if -t_req > regen_lb[cell] * fade:
                     t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc) * fade)
-            f_motor = wheel_force_n(t_em - drag_nm, k_g, p[ETA_G])
+            t_net = t_em - drag_nm
+            f_motor = t_net * k_g * eta_g if t_net >= 0.0 else t_net * k_g / eta_g
             f_fb = min(f_dem - f_motor, 0.0)
-            saturated_lo = a_cmd <= -p[BRAKE_MAX] and err < 0.0
+            saturated_lo = a_cmd <= -brake_max and err < 0.0
             if not (saturated_hi or saturated_lo):
                 integ += err * dt
             frozen = saturated_hi or saturated_lo or abs(err) <= STEADY_ERR
         e_prev = err
-        f_motor = wheel_force_n(t_em - drag_nm, k_g, p[ETA_G])
-        f_res = _road_load(p, v, grade)
+        t_net = t_em - drag_nm
+        f_motor = t_net * k_g * eta_g if t_net >= 0.0 else t_net * k_g / eta_g
+        f_res = f_static + aero_k * v * v
         v_new = v + dt * (f_motor + f_fb - f_res) / m_eff
         if v_new < 0.0:
             # Standstill: brakes and static friction hold the car; book the held force as brake.
@@ -225,10 +292,10 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
         v_mid = 0.5 * (v + v_new)
         wm_mid = k_g * v_mid
         # Electrical side at the step's mean speed (exact energy bookkeeping).
-        p_shaft = (t_em - drag_nm) * wm_mid
+        p_shaft = t_net * wm_mid
         p_wheel = f_motor * v_mid
-        p_motor = electric_power_w(kind, t_em, wm_mid, p[EMF], p[R_PH])
-        p_term = battery_power_w(p_motor, p[ETA_INV])
+        p_motor = t_em * wm_mid + k_cu * t_em * t_em
+        p_term = p_motor / eta_inv if p_motor >= 0.0 else p_motor * eta_inv
         current = current_for_power_a(p_term, voc, r_pack)
         if not math.isfinite(current):
             code = FAIL_POWER
@@ -236,11 +303,11 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
         h, steps = dt, 1
         settled = frozen and -STEADY_DOWN_MPS2 * dt <= v_new - v <= STEADY_UP_MPS2 * dt
         calm = calm + 1 if settled else 0
-        if k >= steady_from and calm >= STEADY_STEPS and trace.shape[0] == 0:
+        if k >= steady_from and calm >= STEADY_STEPS and not want_trace:
             steps = _steady_steps(n - k, current, dt, cap_as)
             h = steps * dt
             soc_mid = soc - 0.5 * h * current / cap_as
-            voc = open_circuit_v(soc_mid, p[NS], soc_pts, ocv_pts, ocv_k,
+            voc = open_circuit_v(soc_mid, ns, soc_pts, ocv_pts, ocv_k,
                                  ocv_segment(soc_mid, soc_pts, j))
             current = current_for_power_a(p_term, voc, r_pack)
         soc -= current * h / cap_as
@@ -268,7 +335,7 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
             v10 = v + (v_new - v) * (10.0 - t0) / dt
         if math.isnan(t100) and v < KMH_100 <= v_new:
             t100 = t0 + dt * (KMH_100 - v) / (v_new - v)
-        if trace.shape[0] > 0 and k % stride == 0:
+        if want_trace and k % stride == 0:
             row = k // stride
             trace[row, 0] = ref[k]
             trace[row, 1] = v
@@ -301,7 +368,7 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _steady_steps(remaining, current, dt, cap_as):
     """Steps a settled state may be advanced at once: the rest, or SKIP_SOC of charge."""
     if current > 0.0:
@@ -309,7 +376,7 @@ def _steady_steps(remaining, current, dt, cap_as):
     return remaining
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
                    stride, steady_from=NEVER):
     """Simulate every row of `params` over `ref` (sampled every dt) in parallel.
