@@ -150,34 +150,50 @@ def _terminal_speed(p, kind, voc, grade):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _drive_step_nm(kind, wm, v_avail, p_elec_max, pmax, cmax, wmax, band, emf, r, poles, l_net,
-                   t_iph, k_cu, two_k):
+                   t_iph, k_cu, two_k, inv_two_k):
     """`drive_limit_nm` inlined, with the design's constants hoisted (bit-identical results)."""
     t = cmax
-    if wm > 1e-9:
+    # A limit that surely lies above the running minimum t cannot change it: skip its division.
+    # (The test is conservative, so the result is bit-identical to evaluating every limit.)
+    if wm > 1e-9 and cmax * wm * (1.0 + 1e-12) > pmax:
         t = min(t, pmax / wm)
-    # _torque_for_power
+    # _torque_for_power: the root T of k T^2 + wm T = p_elec_max. If k t1^2 + wm t1 < p for
+    # t1 = t (1 + 1e-9) + 1e-12 wm / (2k), the root exceeds t1, and the computed root (error
+    # below 5e-16 (2 T + wm / (2k))) still exceeds t.
     if p_elec_max <= 0.0:
         t = min(t, 0.0)
     elif k_cu > 0.0:
-        t = min(t, (-wm + math.sqrt(wm * wm + 4.0 * k_cu * p_elec_max)) / two_k)
-    elif wm > 1e-9:
+        t1 = t * (1.0 + 1e-9) + 1e-12 * wm * inv_two_k
+        if (k_cu * t1 + wm) * t1 > p_elec_max * (1.0 - 1e-12):
+            t = min(t, (-wm + math.sqrt(wm * wm + 4.0 * k_cu * p_elec_max)) / two_k)
+    elif wm > 1e-9 and t * wm * (1.0 + 1e-12) > p_elec_max:
         t = min(t, p_elec_max / wm)
     x = poles * wm * l_net
     if kind == 0:
-        # _voltage_torque_foc
+        # _voltage_torque_foc: the current i of |E + (R + jX) i| = v_avail is at least
+        # (v_avail - e) / (R + |X|). Skip it when 1.5 emf times that bound clears t by 1e-9 and the
+        # closed form is well conditioned there (relative error below 1e-11): i z2 >= 1e-3 e R
+        # and v_avail - e >= 1e-3 v_avail.
         e = emf * wm
         t = min(t, t_iph)
         if e >= v_avail:
             t = 0.0
         else:
+            dv = v_avail - e
+            rx = r + abs(x)
             z2 = r * r + x * x
-            if z2 > 0.0:
+            sure = (1.5 * emf * dv >= t * rx * (1.0 + 1e-9) and z2 * dv >= 1e-3 * e * r * rx
+                    and dv >= 1e-3 * v_avail)
+            if z2 > 0.0 and not sure:
                 i = (-e * r + math.sqrt(e * e * r * r - z2 * (e * e - v_avail * v_avail))) / z2
                 t = min(t, 1.5 * emf * i)
     elif wm > 1e-9:
         z2 = r * r + x * x
-        if z2 > 0.0:
-            t = min(t, max(1.5 * v_avail * (v_avail - emf * wm) * r / z2, 0.0) / wm)
+        num = 1.5 * v_avail * (v_avail - emf * wm) * r
+        if z2 > 0.0 and num < t * z2 * wm * (1.0 + 1e-12):
+            t = min(t, max(num / z2, 0.0) / wm)
+    if wmax - wm >= band:  # then (wmax - wm) / band >= 1 exactly: no speed taper
+        return max(t, 0.0)
     return max(t, 0.0) * min(max((wmax - wm) / band, 0.0), 1.0)
 
 
@@ -216,6 +232,7 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
     t_iph = 1.5 * emf * p[IPH_MAX]
     k_cu = copper_coeff(kind, emf, r_ph)
     two_k = 2.0 * k_cu
+    inv_two_k = 1.0 / two_k if k_cu > 0.0 else 0.0  # certificates only
     want_trace = trace.shape[0] > 0
     v, soc, integ, e_prev = v0, p[SOC0], 0.0, ref[0] - v0
     # Accumulators live in registers (locals), written to `out` once at the end.
@@ -247,7 +264,7 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
                 i_dis = min(i_dis, max(voc - v_min_pack, 0.0) / r_pack)
             t_em = _drive_step_nm(kind, wm, mod_half * voc,
                                   eta_inv * (voc - i_dis * r_pack) * i_dis, pmax, cmax, wmax,
-                                  band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k)
+                                  band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k, inv_two_k)
             f_fb = 0.0
             frozen = True
         else:
@@ -266,7 +283,8 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
                     i_dis = min(i_dis, max(voc - v_min_pack, 0.0) / r_pack)
                 t_drive = _drive_step_nm(kind, wm, mod_half * voc,
                                          eta_inv * (voc - i_dis * r_pack) * i_dis, pmax, cmax,
-                                         wmax, band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k)
+                                         wmax, band, emf, r_ph, poles, l_net, t_iph, k_cu, two_k,
+                                         inv_two_k)
                 t_em = min(t_req, t_drive)
                 saturated_hi = t_req > t_drive and err > 0.0
             elif t_req < 0.0:
