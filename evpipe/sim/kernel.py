@@ -206,8 +206,10 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
     settled for STEADY_STEPS steps (speed and controller frozen) is advanced in closed form: every
     power stays constant, the SoC moves at the current of its midpoint OCV, in chunks of SKIP_SOC.
 
-    Everything constant per design is computed once here, divisions on the step's dependency
-    chain are multiplications by hoisted reciprocals, and the drive envelope is inlined.
+    Everything constant per design is computed once here and the drive envelope is inlined
+    (`_drive_step_nm`). Every division of the original is kept as a division: replacing one by a
+    reciprocal product moves results by round-off, and designs chattering at their envelope
+    amplify that to 1e-3 (measured), so the step stays bit-identical instead.
     """
     k_g = p[RG] / p[RW]
     m_eff = p[M_KG] + p[J_ROT] * k_g * k_g
