@@ -2,6 +2,10 @@
 
 __version__ = "0.1.0"
 
+from evpipe._source import use_keyed_numba_cache  # noqa: E402  (before any kernel is compiled)
+
+use_keyed_numba_cache()
+
 from evpipe.sim.api import SimResult, model_hash, simulate, validate  # noqa: E402
 
 __all__ = ["SimResult", "__version__", "model_hash", "simulate", "validate"]

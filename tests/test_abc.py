@@ -70,23 +70,16 @@ def test_ece15_tracking_and_peak_power_agree(both, row):
             _value(phasor, "csv", metric, row), rel=0.01)
 
 
-def test_ece15_energy_agrees_for_the_default_design(both):
-    assert _value(both["pmsm_abc"], "csv", "energy_wh_per_km", 0) == pytest.approx(
-        _value(both["pmsm_phasor"], "csv", "energy_wh_per_km", 0), rel=0.01)
-
-
-def test_low_emf_regeneration_is_bounded_by_the_equations(both):
-    """With Emf 0.251 the deepest regeneration of the equations (V = E / 2) binds on ECE-15
-    braking: pmsm_abc hands the rest to the friction brakes, the forward phasor reading does not
-    bound it. Traction agrees; the whole energy difference is braking energy not recovered."""
+@pytest.mark.parametrize("row", [0, 1])
+def test_ece15_energy_and_braking_agree(both, row):
+    """Energy, and with it regeneration: with Emf 0.251 (row 1) the deepest regeneration the
+    equations allow (V = E / 2) binds in ECE-15 braking, in both readings alike."""
     phasor, abc_ = both["pmsm_phasor"], both["pmsm_abc"]
-    extra_brake = (_energy(abc_, "csv", "e_friction_brake_j", 1)
-                   - _energy(phasor, "csv", "e_friction_brake_j", 1))
-    extra_terminal = (_energy(abc_, "csv", "e_terminal_j", 1)
-                      - _energy(phasor, "csv", "e_terminal_j", 1))
-    assert extra_brake > 0.05 * _energy(phasor, "csv", "e_terminal_j", 1)
-    # Recovering that braking energy would have passed through motor and inverter (nu < 1).
-    assert 0.9 * extra_brake < extra_terminal < extra_brake
+    assert _value(abc_, "csv", "energy_wh_per_km", row) == pytest.approx(
+        _value(phasor, "csv", "energy_wh_per_km", row), rel=0.01)
+    brake_abc = _energy(abc_, "csv", "e_friction_brake_j", row)
+    brake_phasor = _energy(phasor, "csv", "e_friction_brake_j", row)
+    assert abs(brake_abc - brake_phasor) < 0.01 * _energy(phasor, "csv", "e_terminal_j", row)
 
 
 def test_energy_balance_holds(both):

@@ -118,8 +118,13 @@ def drive_torque_max_nm(kind, wm, v_avail, p_elec_max_w, pmax, cmax, wmax, band,
 
 
 @njit(cache=True, error_model="numpy")
-def regen_torque_max_nm(kind, wm, p_elec_chg_max_w, pmax, cmax, emf, r, i_phase_max):
-    """Magnitude of the braking torque the motor can generate at speed wm [N.m, >= 0]."""
+def regen_torque_max_nm(kind, wm, p_elec_chg_max_w, pmax, cmax, emf, r, x, i_phase_max):
+    """Magnitude of the braking torque the motor can generate at speed wm [N.m, >= 0].
+
+    The phasor reading can only draw back what a voltage in phase with E allows: at V = E / 2
+    it generates 1.5 R E^2 / (4 |Z|^2), the most it can (zero at standstill, rising then falling
+    with speed).
+    """
     t = cmax
     if wm > 1e-9:
         t = min(t, pmax / wm)
@@ -134,4 +139,8 @@ def regen_torque_max_nm(kind, wm, p_elec_chg_max_w, pmax, cmax, emf, r, i_phase_
             t = min(t, p_elec_chg_max_w / wm)
     if kind == 0:
         t = min(t, 1.5 * emf * i_phase_max)
+    else:
+        z2 = r * r + x * x
+        if z2 > 0.0:
+            t = min(t, 1.5 * r * emf * emf * wm / (4.0 * z2))
     return max(t, 0.0)

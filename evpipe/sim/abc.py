@@ -135,16 +135,11 @@ def _drive_max(p, wm, v_avail, p_drive_w):
 
 @njit(cache=True)
 def _regen_max(p, wm, v, p_charge_w):
-    """Regeneration envelope, including the deepest the equations allow: V = E / 2 generates
-    1.5 R E^2 / (4 |Z|^2), the most a voltage in phase with E can draw back."""
+    """Regeneration envelope of the phasor reading (incl. the deepest its equations allow)."""
     fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
-    t = regen_torque_max_nm(KIND_PHASOR, wm, p_charge_w, p[PMAX], p[CMAX], p[EMF], p[R_PH],
-                            p[IPH_MAX])
     x = p[POLES] * wm * (p[L_PH] - p[M_PH])
-    z2 = p[R_PH] * p[R_PH] + x * x
-    if z2 > 0.0:
-        t = min(t, 1.5 * p[R_PH] * p[EMF] * p[EMF] * wm / (4.0 * z2))
-    return fade * t
+    return fade * regen_torque_max_nm(KIND_PHASOR, wm, p_charge_w, p[PMAX], p[CMAX], p[EMF],
+                                      p[R_PH], x, p[IPH_MAX])
 
 
 @njit(cache=True)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from evpipe._source import physics_digest
 from evpipe.components.base import ConfigError, check_value
 from evpipe.scenarios import spec as scenario_spec
 from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
@@ -172,16 +172,6 @@ def _traces(scen: scenario_spec.Scenario, tr: np.ndarray, stride: int) -> pd.Dat
     }).dropna(subset=["speed_kmh"]).reset_index(drop=True)
 
 
-def _source_digest() -> str:
-    """Digest of the physics source (kernel, components, scenarios): results change with it."""
-    h = hashlib.sha256()
-    for package in ("evpipe.sim", "evpipe.components", "evpipe.scenarios"):
-        for item in sorted(resources.files(package).iterdir(), key=lambda p: p.name):
-            if item.name.endswith(".py"):
-                h.update(item.read_bytes())
-    return h.hexdigest()
-
-
 def model_hash(cfg: DictConfig, variables: list[str] | tuple[str, ...] = tuple(ALIASES)) -> str:
     """Hash of everything that affects a simulation except the given design variables."""
     sections = {s: OmegaConf.to_container(cfg[s], resolve=True) for s in _SIM_SECTIONS}
@@ -189,6 +179,6 @@ def model_hash(cfg: DictConfig, variables: list[str] | tuple[str, ...] = tuple(A
     for name in variables:
         section, key = canonical(name).split(".")
         sections[section].pop(key, None)
-    payload = json.dumps({"config": sections, "source": _source_digest()}, sort_keys=True,
+    payload = json.dumps({"config": sections, "source": physics_digest()}, sort_keys=True,
                          default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]

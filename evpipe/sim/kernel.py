@@ -96,7 +96,8 @@ def regen_limit_nm(p, kind, wm, voc):
     r_pack = ns * rcell / npar
     i_chg = charge_limit_a(voc, ns, npar, rcell, p[ICELL_CHG], p[VCELL_MAX])
     p_elec_chg = (voc + i_chg * r_pack) * i_chg / p[ETA_INV]
-    return regen_torque_max_nm(kind, wm, p_elec_chg, p[PMAX], p[CMAX], p[EMF], p[R_PH],
+    x = p[POLES] * wm * (p[L_PH] - p[M_PH])
+    return regen_torque_max_nm(kind, wm, p_elec_chg, p[PMAX], p[CMAX], p[EMF], p[R_PH], x,
                                p[IPH_MAX])
 
 
@@ -104,19 +105,23 @@ def regen_limit_nm(p, kind, wm, voc):
 def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
     """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
 
-    Cell i is (i - 1, i] * wmax / NG. Both envelopes fall with speed, the drive envelope rises with
-    the OCV and the regen one is rising-then-falling in it, so the value at the cell's top speed and
-    at the ends of the SoC range bounds the envelope for any speed in the cell and SoC in range. A
-    demand inside the bound needs no envelope evaluation; the margin absorbs round-off.
+    Cell i is (i - 1, i] * wmax / NG. The drive envelope falls with speed and rises with the OCV;
+    the regen one is rising-then-falling in the OCV and falling with speed or (phasor reading)
+    rising-then-falling in it. So the drive value at the cell's top speed, and the regen values at
+    both ends of the cell, at the ends of the SoC range, bound the envelopes for any speed in the
+    cell and SoC in range. A demand inside the bound needs no envelope evaluation; the margin
+    absorbs round-off.
     """
     voc_lo = open_circuit_v(soc_lo, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_lo, soc_pts, 0))
     voc_hi = open_circuit_v(soc_hi, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_hi, soc_pts, 0))
     dw = p[WMAX] / NG
+    regen_prev = 0.0
     for i in range(NG + 1):
         w = i * dw
         drive[i] = drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
-        regen[i] = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
-        regen[i] *= 1.0 - 1e-9
+        regen_top = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
+        regen[i] = (regen_top if i == 0 else min(regen_top, regen_prev)) * (1.0 - 1e-9)
+        regen_prev = regen_top
 
 
 @njit(cache=True, error_model="numpy")
