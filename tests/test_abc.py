@@ -12,7 +12,7 @@ import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.scenarios import cycles
 from evpipe.sim import abc
-from evpipe.sim.kernel import ENERGY_TERMS, OUTPUTS, TRACES
+from evpipe.sim.kernel import ENERGY_TERMS, OUTPUTS, PARAMS
 from tests.conftest import compose_cfg
 
 DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
@@ -89,7 +89,6 @@ def test_energy_balance_holds(both):
 
 
 def test_outputs_and_traces_match_the_forward_kernel(both):
-    assert set(abc.ABC_OUTPUTS) == set(OUTPUTS) and set(abc.ABC_TRACES) == set(TRACES)
     e = both["pmsm_abc"].energy
     assert e[[c for c in OUTPUTS if c not in ("v10_mps", "t_100kmh_s")]].notna().all().all()
     tr = both["pmsm_abc"].traces
@@ -127,7 +126,7 @@ def test_phase_amplitude_inverts_the_phasor_power(torque_nm, wm):
 
 
 def test_substeps_follow_period_and_time_constant():
-    p = np.zeros((1, len(abc.ABC_PARAMS)))
+    p = np.zeros((1, len(PARAMS)))
     p[0, [abc.POLES, abc.WMAX, abc.R_PH, abc.L_PH, abc.M_PH]] = 4, 726.0, 0.1, 4e-5, 1e-5
     period_s = 2 * np.pi / (4 * 726.0)
     h = 0.1 / abc.substeps(p, 0.1)[0]

@@ -37,7 +37,77 @@ from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import MOTOR_KINDS, drive_torque_max_nm, regen_torque_max_nm
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import road_load_n
-from evpipe.sim import kernel as K
+
+# The forward kernel's column layout (parameters, outputs, traces, failure codes): one
+# definition; numba's cache is keyed by the whole physics source (evpipe/_source.py).
+from evpipe.sim.kernel import (
+    AREA,
+    B_VISC,
+    BRAKE_MAX,
+    CAP_AH,
+    CD,
+    CMAX,
+    CRR,
+    EMF,
+    ETA_G,
+    ETA_INV,
+    FAIL_DEPLETED,
+    FAIL_NONFINITE,
+    FAIL_POWER,
+    ICELL_CHG,
+    ICELL_MAX,
+    IPH_MAX,
+    J_ROT,
+    KD,
+    KI,
+    KP,
+    L_PH,
+    M_KG,
+    M_PH,
+    MOD_MAX,
+    NP,
+    NS,
+    O_DIST,
+    O_EAERO,
+    O_EBRAKE,
+    O_ECHEM,
+    O_ECU,
+    O_EGEAR,
+    O_EGRADE,
+    O_EINT,
+    O_EINV,
+    O_EROLL,
+    O_ETERM,
+    O_EVISC,
+    O_EWPOS,
+    O_KE0,
+    O_KE1,
+    O_MAXERR,
+    O_NERR,
+    O_PPEAK,
+    O_SOC,
+    O_SSE,
+    O_T100,
+    O_V10,
+    O_VMAXR,
+    O_VTERM,
+    OUTPUTS,
+    PMAX,
+    POLES,
+    R_PH,
+    RCELL,
+    RG,
+    RHO,
+    RW,
+    SOC0,
+    TRACES,
+    V_REGEN,
+    VCELL_MAX,
+    VCELL_MIN,
+    WBAND,
+    WMAX,
+    G,
+)
 
 #: Sub-steps per electrical period at wmax and per (L - M) / R: the automatic sub-step is
 #: h = min(2 pi / (p wmax) / SUBSTEPS_PER_PERIOD, tau / SUBSTEPS_PER_TAU), fitted to divide dt.
@@ -49,41 +119,7 @@ _W_EPS = 1e-9  # rad/s: below this the motor is at standstill (torque = demand, 
 _SIN120 = math.sqrt(3.0) / 2.0
 _TWO_PI = 2.0 * math.pi
 
-# Column order of this kernel's own parameter matrix and outputs. The Python wrapper maps them
-# to and from the forward kernel's PARAMS / OUTPUTS / TRACES by name, so a change there cannot
-# silently misread a cached compilation of this file.
-ABC_PARAMS = (
-    "vehicle.mass_kg", "vehicle.frontal_area_m2", "vehicle.drag_coefficient",
-    "vehicle.rolling_coefficient", "vehicle.air_density_kg_m3", "vehicle.gravity_mps2",
-    "cell.capacity_ah", "cell.voltage_max_v", "cell.voltage_min_v", "cell.current_max_a",
-    "cell.charge_current_max_a", "battery.n_series", "battery.n_parallel", "battery.soc_init",
-    "battery.internal_resistance_ohm", "inverter.efficiency", "inverter.modulation_max",
-    "motor.power_max_w", "motor.torque_max_nm", "motor.speed_max_rad_s", "motor.speed_taper_rad_s",
-    "motor.emf_nm_per_a", "motor.resistance_ohm", "motor.inductance_h",
-    "motor.mutual_inductance_h", "motor.pole_pairs", "motor.inertia_kg_m2",
-    "motor.viscous_nm_s_per_rad", "motor.phase_current_max_a",
-    "transmission.gear_ratio", "transmission.efficiency", "transmission.wheel_radius_m",
-    "controller.kp_per_s", "controller.ki_per_s2", "controller.kd",
-    "controller.brake_decel_max_mps2", "controller.regen_min_speed_mps",
-)
-(M_KG, AREA, CD, CRR, RHO, G, CAP_AH, VCELL_MAX, VCELL_MIN, ICELL_MAX, ICELL_CHG, NS, NP, SOC0,
- RCELL, ETA_INV, MOD_MAX, PMAX, CMAX, WMAX, WBAND, EMF, R_PH, L_PH, M_PH, POLES, J_ROT, B_VISC,
- IPH_MAX, RG, ETA_G, RW, KP, KI, KD, BRAKE_MAX, V_REGEN) = range(len(ABC_PARAMS))
-ABC_OUTPUTS = (
-    "distance_m", "max_abs_error_mps", "sum_sq_error", "n_error", "soc_end", "e_terminal_j",
-    "e_wheel_pos_j", "p_terminal_peak_w", "v_max_reached_mps", "v10_mps", "t_100kmh_s",
-    "v_terminal_mps", "e_chemical_j", "e_internal_j", "e_inverter_j", "e_copper_j", "e_viscous_j",
-    "e_gear_j", "e_rolling_j", "e_aero_j", "e_grade_j", "e_friction_brake_j", "ke_start_j",
-    "ke_end_j",
-)
-(O_DIST, O_MAXERR, O_SSE, O_NERR, O_SOC, O_ETERM, O_EWPOS, O_PPEAK, O_VMAXR, O_V10, O_T100,
- O_VTERM, O_ECHEM, O_EINT, O_EINV, O_ECU, O_EVISC, O_EGEAR, O_EROLL, O_EAERO, O_EGRADE, O_EBRAKE,
- O_KE0, O_KE1) = range(len(ABC_OUTPUTS))
-ABC_TRACES = ("speed_ref_mps", "speed_mps", "soc", "current_a", "power_w", "torque_nm",
-              "motor_speed_rad_s")
-_FAIL_NONFINITE, _FAIL_DEPLETED, _FAIL_POWER = 1, 2, 3
-_FAIL_CODES = {_FAIL_NONFINITE: K.FAIL_NONFINITE, _FAIL_DEPLETED: K.FAIL_DEPLETED,
-               _FAIL_POWER: K.FAIL_POWER}
+
 _KMH_100 = 100.0 / 3.6
 
 
@@ -254,7 +290,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             p_term = battery_power_w(pe, p[ETA_INV])
             current = current_for_power_a(p_term, voc, r_pack)
             if not math.isfinite(current):
-                code = _FAIL_POWER
+                code = FAIL_POWER
                 break
             soc -= current * h / cap_as
             p_shaft = (t_em - drag_nm) * wm_mid
@@ -283,10 +319,10 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             v = v_new
             out[O_VMAXR] = max(out[O_VMAXR], v)
             if not (math.isfinite(v) and math.isfinite(soc)):
-                code = _FAIL_NONFINITE
+                code = FAIL_NONFINITE
                 break
             if soc <= 0.0:
-                code = _FAIL_DEPLETED
+                code = FAIL_DEPLETED
                 break
         # Step values: the peak is taken on step means, like the forward kernel's per-step power.
         out[O_PPEAK] = max(out[O_PPEAK], sum_p / nsub)
@@ -318,10 +354,10 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
 @njit(cache=True, parallel=True)
 def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace, stride):
     n = params.shape[0]
-    out = np.zeros((n, len(ABC_OUTPUTS)))
+    out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
-    traces = np.full((n if n_trace > 0 else 0, n_trace, len(ABC_TRACES)), np.nan)
-    empty = np.zeros((0, len(ABC_TRACES)))
+    traces = np.full((n if n_trace > 0 else 0, n_trace, len(TRACES)), np.nan)
+    empty = np.zeros((0, len(TRACES)))
     for i in prange(n):
         tr = traces[i] if n_trace > 0 else empty
         codes[i] = _simulate_one(params[i], ref, dt, nsub[i], grade, v0, full_demand, soc_pts,
@@ -331,7 +367,7 @@ def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_tr
 
 def substeps(params: np.ndarray, dt: float, per_period: float = SUBSTEPS_PER_PERIOD,
              per_tau: float = SUBSTEPS_PER_TAU) -> np.ndarray:
-    """Electrical sub-steps per outer step for each design (rows in `ABC_PARAMS` order)."""
+    """Electrical sub-steps per outer step for each design (rows in the kernel's PARAMS order)."""
     period_s = 2.0 * np.pi / (params[:, POLES] * params[:, WMAX])
     l_diff = params[:, L_PH] - params[:, M_PH]
     with np.errstate(divide="ignore"):
@@ -358,18 +394,8 @@ def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_p
     `params` is in the forward kernel's PARAMS order; `kind` is accepted for the same signature.
     """
     del kind
-    p = np.ascontiguousarray(params[:, [K.PARAMS.index(name) for name in ABC_PARAMS]])
+    p = np.ascontiguousarray(params, dtype=float)
     check_params(p)
     nsub = substeps(p, dt, per_period, per_tau)
-    out, codes, tr = _batch(p, nsub, np.asarray(ref, float), float(dt), float(grade), float(v0),
-                            bool(full_demand), soc_pts, ocv_pts, int(n_trace), int(stride))
-    result = np.full((len(p), len(K.OUTPUTS)), np.nan)
-    for col, name in enumerate(K.OUTPUTS):
-        if name in ABC_OUTPUTS:
-            result[:, col] = out[:, ABC_OUTPUTS.index(name)]
-    traces = np.full((tr.shape[0], tr.shape[1], len(K.TRACES)), np.nan)
-    for col, name in enumerate(K.TRACES):
-        if name in ABC_TRACES:
-            traces[:, :, col] = tr[:, :, ABC_TRACES.index(name)]
-    mapped = np.array([_FAIL_CODES.get(int(c), int(c)) for c in codes], dtype=np.int64)
-    return result, mapped, traces
+    return _batch(p, nsub, np.asarray(ref, float), float(dt), float(grade), float(v0),
+                  bool(full_demand), soc_pts, ocv_pts, int(n_trace), int(stride))
