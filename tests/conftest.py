@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+import sqlalchemy as sa
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"
+PG_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 
 
 def readme_section(title: str) -> str:
@@ -28,3 +33,25 @@ def compose_cfg(*overrides: str):
 @pytest.fixture
 def cfg_factory():
     return compose_cfg
+
+
+@contextmanager
+def postgres_schema() -> Iterator[str]:
+    """A URL on a fresh schema of database `test` (dropped afterwards); skip if unreachable."""
+    engine = sa.create_engine(PG_URL, connect_args={"connect_timeout": 3})
+    try:
+        with engine.connect():
+            pass
+    except sa.exc.OperationalError as exc:
+        engine.dispose()
+        reason = str(exc.orig).strip().splitlines()[0]
+        pytest.skip(f"PostgreSQL not reachable at 127.0.0.1:5432 database test: {reason}")
+    schema = f"evpipe_test_{secrets.token_hex(5)}"
+    with engine.begin() as conn:
+        conn.execute(sa.text(f"CREATE SCHEMA {schema}"))
+    try:
+        yield f"{PG_URL}?options=-csearch_path%3D{schema}"
+    finally:
+        with engine.begin() as conn:
+            conn.execute(sa.text(f"DROP SCHEMA {schema} CASCADE"))
+        engine.dispose()

@@ -7,7 +7,6 @@ import socket
 import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
 
 import duckdb
@@ -19,12 +18,11 @@ from db_synth import PAIRS, batch, run_kwargs, two_studies
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
 from evpipe.db.schema import metadata, view_column
-from tests.conftest import readme_section
+from tests.conftest import postgres_schema, readme_section
 
 HERE = Path(__file__).parent
 DOC = readme_section("Results database")
 WRITER = HERE / "db_writer.py"
-PG_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 
 
 @pytest.fixture
@@ -364,24 +362,9 @@ def test_live_run_of_this_process_is_not_marked_interrupted(store, path):
 
 
 # PostgreSQL -----------------------------------------------------------------------------------
-def _postgres_url():
-    engine = sa.create_engine(PG_URL, connect_args={"connect_timeout": 2})
-    try:
-        with engine.connect():
-            pass
-    except sa.exc.OperationalError as exc:
-        pytest.skip(f"PostgreSQL not reachable at 127.0.0.1:5432/test: {str(exc.orig)[:80]}")
-    return engine
-
-
 @pytest.mark.postgres
 def test_schema_view_and_cache_work_on_postgresql():
-    admin = _postgres_url()
-    schema = f"evpipe_test_{uuid.uuid4().hex[:10]}"
-    with admin.begin() as conn:
-        conn.exec_driver_sql(f"CREATE SCHEMA {schema}")
-    url = f"{PG_URL}?options=-csearch_path%3D{schema}"
-    try:
+    with postgres_schema() as url:
         store = Store(url)
         run_id = store.start_run(**run_kwargs())
         d, m = batch(3)
@@ -401,7 +384,3 @@ def test_schema_view_and_cache_work_on_postgresql():
             assert len(readonly.read_sql(sql)) >= 1, sql
         store.close()
         readonly.close()
-    finally:
-        with admin.begin() as conn:
-            conn.exec_driver_sql(f"DROP SCHEMA {schema} CASCADE")
-        admin.dispose()

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import secrets
 import subprocess
 import sys
 from pathlib import Path
@@ -18,8 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-import sqlalchemy as sa
-from conftest import compose_cfg
+from conftest import compose_cfg, postgres_schema
 
 from evpipe import optimize
 from evpipe.components.base import ConfigError
@@ -37,7 +35,6 @@ NARROW = ("problem.variables=[{name: ns, type: int, low: 45, high: 65}, "
 # metric rows every ok design has: 9 of the cycle, 3 of max_speed, 2 of acceleration (plus
 # t_0_100_s, which is NaN, so not stored, for a car that never reaches 100 km/h)
 METRICS_PER_DESIGN = {"nedc": 9 + 3 + 2, "wltc3b": 9 + 3 + 2}
-PG_ADMIN_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 FIXTURE_WORKERS: set[int] = set()  # pids of the module's shared cluster, not a test's own
 
 
@@ -255,23 +252,8 @@ def test_evaluator_close_releases_the_local_cluster(tmp_path):
 @pytest.fixture(scope="module")
 def pg_url():
     """A URL whose connections use a fresh schema of database `test` (dropped at the end)."""
-    engine = sa.create_engine(PG_ADMIN_URL, connect_args={"connect_timeout": 3})
-    try:
-        with engine.connect():
-            pass
-    except sa.exc.OperationalError as exc:
-        engine.dispose()
-        reason = str(exc.orig).strip().splitlines()[0]
-        pytest.skip(f"PostgreSQL not reachable at 127.0.0.1:5432 database test: {reason}")
-    schema = f"evpipe_test_{secrets.token_hex(4)}"
-    with engine.begin() as conn:
-        conn.execute(sa.text(f"CREATE SCHEMA {schema}"))
-    try:
-        yield f"{PG_ADMIN_URL}?options=-csearch_path%3D{schema}"
-    finally:
-        with engine.begin() as conn:
-            conn.execute(sa.text(f"DROP SCHEMA {schema} CASCADE"))
-        engine.dispose()
+    with postgres_schema() as url:
+        yield url
 
 
 def test_postgres_study_cache_and_report(pg_url, tmp_path):

@@ -54,23 +54,38 @@ def resolve_run(store: Store, run: str, name: str | None) -> str:
     return found
 
 
+def run_plan(store: Store, args: dict):
+    """`run=`: the run to report, and the run itself if it still needs its picks."""
+    run_id = resolve_run(store, args["run"], args["name"])
+    picked = not store.read_sql(
+        "SELECT design_id FROM selections WHERE run_id = :r", {"r": run_id}
+    ).empty
+    cfg = OmegaConf.create(store.run(run_id)["config_yaml"])
+    return run_id, [] if picked else [(run_id, cfg)]
+
+
+def sweep_plan(store: Store, args: dict):
+    """`sweep=`: the sweep folder to report, and its jobs that still need their picks."""
+    sweep_dir = sweep.resolve_sweep(store, args["sweep"], args["name"])
+    jobs = sweep.load_jobs(store, sweep_dir)
+    todo = jobs[(jobs["picked"] == 0) & (jobs["designs"] > 0)]
+    return sweep_dir, list(zip(todo["run_id"], todo["cfg"], strict=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = parse(sys.argv[1:] if argv is None else argv)
-    if args["sweep"]:
-        return sweep.main(args)
+    plan, write = (sweep_plan, sweep.write_sweep_report) if args["sweep"] else (
+        run_plan, write_report)
     try:
         with Store(args["db"], read_only=True) as store:  # never creates a database by typo
-            run_id = resolve_run(store, args["run"], args["name"])
-            picked = not store.read_sql(
-                "SELECT design_id FROM selections WHERE run_id = :r", {"r": run_id}
-            ).empty
-        if args["select"] == "auto" and not picked:
+            target, todo = plan(store, args)
+        if args["select"] == "auto" and todo:
             with Store(args["db"]) as store:
-                cfg = OmegaConf.create(store.run(run_id)["config_yaml"])
-                select_and_trace(cfg, store, run_id)
+                for run_id, cfg in todo:
+                    select_and_trace(cfg, store, run_id)
         with Store(args["db"], read_only=True) as store:
-            path = write_report(store, run_id, args["out"])
+            path = write(store, target, args["out"])
     except (StoreError, DecisionError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -19,12 +18,11 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from evpipe.db import Store, StoreError
-from evpipe.decision import DecisionError, declared_rules
+from evpipe.decision import declared_rules
 from evpipe.report import figures, sql
 from evpipe.report.data import Table, constraints_of, load_wide, mark_front, objectives_of
 from evpipe.report.document import FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import fmt, label, unit
-from evpipe.report.trace import select_and_trace
 
 log = logging.getLogger(__name__)
 JOB_COLOURS = matplotlib.colormaps["tab10"].colors
@@ -258,23 +256,3 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
     (out / "index.html").write_text(html(f"evpipe sweep {sweep_dir}", blocks), encoding="utf-8")
     log.info("sweep report written to %s", out / "index.html")
     return out / "index.html"
-
-
-def main(args: dict) -> int:
-    """The CLI's `sweep=` path: pick for jobs without selections (select=auto), then write."""
-    try:
-        with Store(args["db"], read_only=True) as store:
-            sweep_dir = resolve_sweep(store, args["sweep"], args["name"])
-            jobs = load_jobs(store, sweep_dir)
-        todo = jobs[(jobs["picked"] == 0) & (jobs["designs"] > 0)]
-        if args["select"] == "auto" and not todo.empty:
-            with Store(args["db"]) as store:
-                for rid, cfg in zip(todo["run_id"], todo["cfg"], strict=True):
-                    select_and_trace(cfg, store, rid)
-        with Store(args["db"], read_only=True) as store:
-            path = write_sweep_report(store, sweep_dir, args["out"])
-    except (StoreError, DecisionError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    print(path)
-    return 0

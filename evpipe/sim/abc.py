@@ -51,8 +51,6 @@ from evpipe.sim.kernel import (
     EMF,
     ETA_G,
     ETA_INV,
-    FAIL_DEPLETED,
-    FAIL_NONFINITE,
     FAIL_POWER,
     ICELL_CHG,
     ICELL_MAX,
@@ -107,6 +105,7 @@ from evpipe.sim.kernel import (
     WBAND,
     WMAX,
     G,
+    state_failure,
 )
 
 #: Sub-steps per electrical period at wmax and per (L - M) / R: the automatic sub-step is
@@ -318,11 +317,8 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
                 out[O_T100] = t0 + h * (_KMH_100 - v) / (v_new - v)
             v = v_new
             out[O_VMAXR] = max(out[O_VMAXR], v)
-            if not (math.isfinite(v) and math.isfinite(soc)):
-                code = FAIL_NONFINITE
-                break
-            if soc <= 0.0:
-                code = FAIL_DEPLETED
+            code = state_failure(v, soc)
+            if code:
                 break
         # Step values: the peak is taken on step means, like the forward kernel's per-step power.
         out[O_PPEAK] = max(out[O_PPEAK], sum_p / nsub)

@@ -65,6 +65,17 @@ TRACES = ("speed_ref_mps", "speed_mps", "soc", "current_a", "power_w", "torque_n
 FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER = 1, 2, 3
 
 KMH_100 = 100.0 / 3.6
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def state_failure(v, soc):
+    """Failure code of the state after a step: diverged, battery empty, or 0 while it is fine."""
+    if not (math.isfinite(v) and math.isfinite(soc)):
+        return FAIL_NONFINITE
+    if soc <= 0.0:
+        return FAIL_DEPLETED
+    return 0
+
 # A state counts as settled when the controller is frozen and the speed changes by less than
 # STEADY_UP_MPS2 up or STEADY_DOWN_MPS2 down (the slow fade of a power limit as the SoC falls).
 STEADY_UP_MPS2, STEADY_DOWN_MPS2 = 1e-6, 1e-3
@@ -371,11 +382,8 @@ def _simulate_one(p, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, oc
             trace[row, 6] = wm
         v = v_new
         v_max = max(v_max, v)
-        if not (math.isfinite(v) and math.isfinite(soc)):
-            code = FAIL_NONFINITE
-            break
-        if soc <= 0.0:
-            code = FAIL_DEPLETED
+        code = state_failure(v, soc)
+        if code:
             break
         k += steps
     err = ref[n] - v
