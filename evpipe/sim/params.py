@@ -71,10 +71,22 @@ def param_matrix(model: Model, designs: pd.DataFrame) -> np.ndarray:
         path = canonical(column)
         meta = _FIELD_META[path]
         values = designs[column].to_numpy()
-        for row, value in enumerate(values):
-            check_value(f"design[{row}].{column}", _plain(value), meta)
+        for row in _suspect_rows(values, meta):  # check_value gives the one-line message
+            check_value(f"design[{row}].{column}", _plain(values[row]), meta)
         matrix[:, PARAMS.index(path)] = values.astype(float)
     return matrix
+
+
+def _suspect_rows(values: np.ndarray, meta) -> np.ndarray:
+    """Rows that may fail `check_value`: out of range, tested on the whole column at once;
+    every row of a non-numeric column (booleans, strings, objects)."""
+    if values.dtype.kind not in "iuf":
+        return np.arange(len(values))
+    x = values.astype(float)
+    bad = ~np.isfinite(x) | (x < meta["low"]) | (x > meta["high"])
+    if meta["integer"]:
+        bad |= x != np.round(x)
+    return np.flatnonzero(bad)
 
 
 def _plain(value):
