@@ -2,9 +2,9 @@
 
 __version__ = "0.1.0"
 
-from evpipe._source import use_keyed_numba_cache  # noqa: E402  (before any kernel is compiled)
+from evpipe._source import configure_numba  # noqa: E402  (before any kernel is compiled)
 
-use_keyed_numba_cache()
+configure_numba()
 
 from evpipe.sim.api import SimResult, model_hash, simulate, validate  # noqa: E402
 

@@ -73,14 +73,34 @@ def test_paper_optimum_is_limited_where_the_paper_says(paper):
     assert 55 <= _metric(paper, "acceleration", "v10_kmh", 1) <= 65
 
 
-def test_batch_equals_single():
-    rng = np.random.default_rng(3)
-    batch = pd.DataFrame({"ns": rng.integers(40, 101, 12), "np": rng.integers(2, 11, 12),
-                          "emf": rng.uniform(0.1, 2, 12), "rg": rng.uniform(1, 12, 12)})
-    many = _run(batch)
-    one = _run(batch.iloc[[7]])
-    a = many.metrics[many.metrics.row == 7].value.to_numpy()
-    assert np.array_equal(a, one.metrics.value.to_numpy(), equal_nan=True)
+def _table1_box(n, seed):
+    rng = np.random.default_rng(seed)
+    return pd.DataFrame({"ns": rng.integers(1, 101, n), "np": rng.integers(1, 11, n),
+                         "emf": rng.uniform(0.1, 2, n), "rg": rng.uniform(1, 12, n)})
+
+
+@pytest.mark.parametrize("path", ["forward", "fast"])
+def test_batch_equals_single(path):
+    """Designs share SIMD groups (kernel.W lanes) but never influence each other's numbers."""
+    batch = _table1_box(40, 3)
+    many = _run(batch, f"sim.path={path}")
+    for row in (7, 37):  # in the first and in the last, partly filled group
+        one = _run(batch.iloc[[row]], f"sim.path={path}")
+        a = many.metrics[many.metrics.row == row].value.to_numpy()
+        assert np.array_equal(a, one.metrics.value.to_numpy(), equal_nan=True)
+
+
+def test_standstill_skip_is_exact():
+    """Jumping over steps at standstill (no traces) gives the numbers of stepping through them.
+
+    Recording traces steps through every standstill; the results must be identical, bit for bit,
+    for designs that follow NEDC and for ones that lag behind it into the stops.
+    """
+    designs = pd.concat([pd.DataFrame([DEFAULT, OPTIMUM]), _table1_box(30, 5)],
+                        ignore_index=True)
+    skipped = _run(designs, "sim.path=forward")
+    stepped = _run(designs, "sim.path=forward", traces=True)
+    pd.testing.assert_frame_equal(skipped.energy, stepped.energy)
 
 
 def test_dt_convergence():

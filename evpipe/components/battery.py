@@ -1,11 +1,13 @@
 """The pack: Ns series x Np parallel cells, SoC by coulomb counting (eq. 1), Vb = Ns OCV(SoC)."""
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 from numba import njit
 
 from evpipe.components.base import param
+from evpipe.components.numerics import sqrt
 
 
 @dataclass(frozen=True)
@@ -48,33 +50,42 @@ def open_circuit_v(soc, n_series, soc_points, ocv_v, slopes, j):
     return n_series * (slopes[j] * (soc - soc_points[j]) + ocv_v[j])
 
 
-@njit(cache=True, error_model="numpy")
-def discharge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_max_a, v_cell_min_v):
+#: A pack's constants, reciprocals included, built once (`pack_consts`).
+PackConsts = namedtuple("PackConsts", "r_pack inv_r_pack inv_2r i_dis_max v_min i_chg_max v_max")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def pack_consts(n_series, n_parallel, r_cell_ohm, i_cell_max_a, i_cell_chg_a, v_cell_min_v,
+                v_cell_max_v):
+    """The `PackConsts` of Ns x Np cells: resistance, current and voltage limits of the pack."""
+    r_pack = n_series * r_cell_ohm / n_parallel
+    inv_r = 1.0 / r_pack if r_pack > 0.0 else 0.0
+    return PackConsts(r_pack, inv_r, 0.5 * inv_r, n_parallel * i_cell_max_a,
+                      n_series * v_cell_min_v, n_parallel * i_cell_chg_a, n_series * v_cell_max_v)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def discharge_limit_a(pc, voc_v):
     """Largest pack current: the per-cell limit, and the cut-off voltage through the resistance."""
-    i_max = n_parallel * i_cell_max_a
-    r_pack = n_series * r_cell_ohm / n_parallel
-    if r_pack > 0.0:
-        i_max = min(i_max, max(voc_v - n_series * v_cell_min_v, 0.0) / r_pack)
-    return i_max
+    if pc.r_pack > 0.0:
+        return min(pc.i_dis_max, max(voc_v - pc.v_min, 0.0) * pc.inv_r_pack)
+    return pc.i_dis_max
 
 
-@njit(cache=True, error_model="numpy")
-def charge_limit_a(voc_v, n_series, n_parallel, r_cell_ohm, i_cell_chg_a, v_cell_max_v):
+@njit(cache=True, error_model="numpy", inline="always")
+def charge_limit_a(pc, voc_v):
     """Largest charging current magnitude: per-cell limit and charge cut-off voltage."""
-    i_max = n_parallel * i_cell_chg_a
-    r_pack = n_series * r_cell_ohm / n_parallel
-    if r_pack > 0.0:
-        i_max = min(i_max, max(n_series * v_cell_max_v - voc_v, 0.0) / r_pack)
-    return i_max
+    if pc.r_pack > 0.0:
+        return min(pc.i_chg_max, max(pc.v_max - voc_v, 0.0) * pc.inv_r_pack)
+    return pc.i_chg_max
 
 
-@njit(cache=True, error_model="numpy")
-def current_for_power_a(power_w, voc_v, r_pack_ohm):
+@njit(cache=True, error_model="numpy", inline="always")
+def current_for_power_a(pc, power_w, voc_v):
     """Pack current delivering terminal power P = (Voc - I R) I; NaN when beyond the battery."""
-    if r_pack_ohm <= 0.0:
+    if pc.r_pack <= 0.0:
         return power_w / voc_v
-    disc = voc_v * voc_v - 4.0 * r_pack_ohm * power_w
+    disc = voc_v * voc_v - 4.0 * pc.r_pack * power_w
     if disc < 0.0:
         return math.nan
-    return (voc_v - math.sqrt(disc)) / (2.0 * r_pack_ohm)
-
+    return (voc_v - sqrt(disc)) * pc.inv_2r

@@ -10,11 +10,13 @@ Both are limited by Cmax, Pmax / wm and the battery current, and give no torque 
 """
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 from numba import njit
 
 from evpipe.components.base import ConfigError, param
+from evpipe.components.numerics import sqrt
 
 MOTOR_KINDS = {"pmsm_foc": 0, "pmsm_phasor": 1, "pmsm_abc": 2}  # pmsm_abc: evpipe/sim/abc.py
 
@@ -49,13 +51,13 @@ class Motor:
             )
 
 
-@njit(cache=True, error_model="numpy")
-def speed_taper(wm, wmax, band):
-    """1 below wmax - band, falling linearly to 0 at wmax: the speed limit as a torque limit."""
-    return min(max((wmax - wm) / band, 0.0), 1.0)
+#: A design's motor constants, reciprocals included, built once (`motor_consts`) so that the
+#: per-step limits below divide only by what changes with speed.
+MotorConsts = namedtuple(
+    "MotorConsts", "kind pmax cmax wmax inv_band emf r x_per_wm t_iph k inv_2k")
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def copper_coeff(kind, emf, r):
     """k in P_copper = k T^2 for the dq reading (zero for the phasor reading)."""
     if kind == 0:
@@ -63,84 +65,95 @@ def copper_coeff(kind, emf, r):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def electric_power_w(kind, torque_nm, wm, emf, r):
-    """Motor terminal power for an electromagnetic torque at a speed."""
-    return torque_nm * wm + copper_coeff(kind, emf, r) * torque_nm * torque_nm
+@njit(cache=True, error_model="numpy", inline="always")
+def motor_consts(kind, pmax, cmax, wmax, band, emf, r, poles, l_net, i_phase_max):
+    """The `MotorConsts` of a motor (l_net = L - M, the phase inductance)."""
+    k = copper_coeff(kind, emf, r)
+    return MotorConsts(kind, pmax, cmax, wmax, 1.0 / band, emf, r, poles * l_net,
+                       1.5 * emf * i_phase_max, k, 0.5 / k if k > 0.0 else 0.0)
 
 
-@njit(cache=True, error_model="numpy")
-def _torque_for_power(p_w, wm, k):
+@njit(cache=True, error_model="numpy", inline="always")
+def speed_taper(wm, wmax, inv_band):
+    """1 below wmax - band, falling linearly to 0 at wmax: the speed limit as a torque limit."""
+    return min(max((wmax - wm) * inv_band, 0.0), 1.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _torque_for_power(p_w, wm, inv_wm, k, inv_2k):
     """Largest T >= 0 with T wm + k T^2 <= p_w."""
     if p_w <= 0.0:
         return 0.0
     if k <= 0.0:
-        return p_w / wm if wm > 1e-9 else math.inf
-    return (-wm + math.sqrt(wm * wm + 4.0 * k * p_w)) / (2.0 * k)
+        return p_w * inv_wm if wm > 1e-9 else math.inf
+    return (-wm + sqrt(wm * wm + 4.0 * k * p_w)) * inv_2k
 
 
-@njit(cache=True, error_model="numpy")
-def _voltage_torque_foc(wm, v_avail, emf, r, x):
+@njit(cache=True, error_model="numpy", inline="always")
+def _voltage_torque_foc(wm, v_avail, emf, r, z2, inv_z2):
     """Torque at which |E + (R + jX) i_q| reaches the available phase amplitude (i_d = 0)."""
     e = emf * wm
     if e >= v_avail:
         return 0.0
-    z2 = r * r + x * x
     if z2 <= 0.0:
         return math.inf
-    i = (-e * r + math.sqrt(e * e * r * r - z2 * (e * e - v_avail * v_avail))) / z2
+    i = (-e * r + sqrt(e * e * r * r - z2 * (e * e - v_avail * v_avail))) * inv_z2
     return 1.5 * emf * i
 
 
-@njit(cache=True, error_model="numpy")
-def _phasor_power_w(wm, v_avail, emf, r, x):
-    """Pe = 1.5 Re(V I*) with V = v_avail in phase with E and I = (V - E) / (R + jX)."""
-    z2 = r * r + x * x
-    if z2 <= 0.0:
-        return math.inf
-    return 1.5 * v_avail * (v_avail - emf * wm) * r / z2
+@njit(cache=True, error_model="numpy", inline="always")
+def _impedance2(m, wm):
+    """|R + jX|^2 at motor speed wm (X = p wm (L - M)) and its reciprocal."""
+    x = m.x_per_wm * wm
+    z2 = m.r * m.r + x * x
+    return z2, 1.0 / z2 if z2 > 0.0 else 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def drive_torque_max_nm(kind, wm, v_avail, p_elec_max_w, pmax, cmax, wmax, band, emf, r, x,
-                        i_phase_max):
-    """Electromagnetic torque available for traction at speed wm [N.m, >= 0]."""
-    t = cmax
+@njit(cache=True, error_model="numpy", inline="always")
+def drive_torque_max_nm(m, wm, v_avail, p_elec_max_w):
+    """Electromagnetic torque available for traction at speed wm [N.m, >= 0].
+
+    Cmax, Pmax / wm, the battery power, then the voltage: for `pmsm_foc` the phase current
+    limit and |E + Z i| = a Vb / 2; for `pmsm_phasor` Pe = 1.5 Re(V I*) with V = a Vb / 2 in
+    phase with E and I = (V - E) / (R + jX).
+    """
+    inv_wm = 1.0 / wm if wm > 1e-9 else 0.0
+    z2, inv_z2 = _impedance2(m, wm)
+    t = m.cmax
     if wm > 1e-9:
-        t = min(t, pmax / wm)
-    k = copper_coeff(kind, emf, r)
-    t = min(t, _torque_for_power(p_elec_max_w, wm, k))
-    if kind == 0:
-        t = min(t, 1.5 * emf * i_phase_max, _voltage_torque_foc(wm, v_avail, emf, r, x))
+        t = min(t, m.pmax * inv_wm)
+    t = min(t, _torque_for_power(p_elec_max_w, wm, inv_wm, m.k, m.inv_2k))
+    if m.kind == 0:
+        t = min(t, m.t_iph, _voltage_torque_foc(wm, v_avail, m.emf, m.r, z2, inv_z2))
     elif wm > 1e-9:
-        t = min(t, max(_phasor_power_w(wm, v_avail, emf, r, x), 0.0) / wm)
-    return max(t, 0.0) * speed_taper(wm, wmax, band)
+        p_phasor = 1.5 * v_avail * (v_avail - m.emf * wm) * m.r * inv_z2 if z2 > 0.0 else math.inf
+        t = min(t, max(p_phasor, 0.0) * inv_wm)
+    return max(t, 0.0) * speed_taper(wm, m.wmax, m.inv_band)
 
 
-@njit(cache=True, error_model="numpy")
-def regen_torque_max_nm(kind, wm, p_elec_chg_max_w, pmax, cmax, emf, r, x, i_phase_max):
+@njit(cache=True, error_model="numpy", inline="always")
+def regen_torque_max_nm(m, wm, p_elec_chg_max_w):
     """Magnitude of the braking torque the motor can generate at speed wm [N.m, >= 0].
 
     The phasor reading can only draw back what a voltage in phase with E allows: at V = E / 2
     it generates 1.5 R E^2 / (4 |Z|^2), the most it can (zero at standstill, rising then falling
     with speed).
     """
-    t = cmax
+    inv_wm = 1.0 / wm if wm > 1e-9 else 0.0
+    t = m.cmax
     if wm > 1e-9:
-        t = min(t, pmax / wm)
-    k = copper_coeff(kind, emf, r)
-    # Generated power |T| wm - k T^2 must stay within what the battery accepts.
-    if wm > 1e-9:
-        if k > 0.0:
-            disc = wm * wm - 4.0 * k * p_elec_chg_max_w
+        t = min(t, m.pmax * inv_wm)
+        # Generated power |T| wm - k T^2 must stay within what the battery accepts.
+        if m.k > 0.0:
+            disc = wm * wm - 4.0 * m.k * p_elec_chg_max_w
             if disc > 0.0:
-                t = min(t, (wm - math.sqrt(disc)) / (2.0 * k))
+                t = min(t, (wm - sqrt(disc)) * m.inv_2k)
         else:
-            t = min(t, p_elec_chg_max_w / wm)
-    if kind == 0:
-        t = min(t, 1.5 * emf * i_phase_max)
+            t = min(t, p_elec_chg_max_w * inv_wm)
+    if m.kind == 0:
+        t = min(t, m.t_iph)
     else:
-        z2 = r * r + x * x
+        z2, inv_z2 = _impedance2(m, wm)
         if z2 > 0.0:
-            t = min(t, 1.5 * r * emf * emf * wm / (4.0 * z2))
+            t = min(t, 0.375 * m.r * m.emf * m.emf * wm * inv_z2)
     return max(t, 0.0)

@@ -52,9 +52,6 @@ from evpipe.sim.kernel import (
     ETA_G,
     ETA_INV,
     FAIL_POWER,
-    ICELL_CHG,
-    ICELL_MAX,
-    IPH_MAX,
     J_ROT,
     KD,
     KI,
@@ -93,18 +90,16 @@ from evpipe.sim.kernel import (
     PMAX,
     POLES,
     R_PH,
-    RCELL,
     RG,
     RHO,
     RW,
     SOC0,
     TRACES,
     V_REGEN,
-    VCELL_MAX,
-    VCELL_MIN,
-    WBAND,
     WMAX,
     G,
+    motor_of,
+    pack_of,
     state_failure,
 )
 
@@ -153,28 +148,23 @@ def _phase_sines(theta):
 @njit(cache=True)
 def _battery_limits_w(p, voc):
     """Largest motor-side drive and charge powers the battery allows at OCV voc [W]."""
-    ns, npar, rcell = p[NS], p[NP], p[RCELL]
-    r_pack = ns * rcell / npar
-    i_dis = discharge_limit_a(voc, ns, npar, rcell, p[ICELL_MAX], p[VCELL_MIN])
-    i_chg = charge_limit_a(voc, ns, npar, rcell, p[ICELL_CHG], p[VCELL_MAX])
-    return (p[ETA_INV] * (voc - i_dis * r_pack) * i_dis,
-            (voc + i_chg * r_pack) * i_chg / p[ETA_INV])
+    pc = pack_of(p)
+    i_dis = discharge_limit_a(pc, voc)
+    i_chg = charge_limit_a(pc, voc)
+    return (p[ETA_INV] * (voc - i_dis * pc.r_pack) * i_dis,
+            (voc + i_chg * pc.r_pack) * i_chg / p[ETA_INV])
 
 
 @njit(cache=True)
 def _drive_max(p, wm, v_avail, p_drive_w):
-    x = p[POLES] * wm * (p[L_PH] - p[M_PH])
-    return drive_torque_max_nm(KIND_PHASOR, wm, v_avail, p_drive_w, p[PMAX], p[CMAX], p[WMAX],
-                               p[WBAND], p[EMF], p[R_PH], x, p[IPH_MAX])
+    return drive_torque_max_nm(motor_of(p, KIND_PHASOR), wm, v_avail, p_drive_w)
 
 
 @njit(cache=True)
 def _regen_max(p, wm, v, p_charge_w):
     """Regeneration envelope of the phasor reading (incl. the deepest its equations allow)."""
     fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
-    x = p[POLES] * wm * (p[L_PH] - p[M_PH])
-    return fade * regen_torque_max_nm(KIND_PHASOR, wm, p_charge_w, p[PMAX], p[CMAX], p[EMF],
-                                      p[R_PH], x, p[IPH_MAX])
+    return fade * regen_torque_max_nm(motor_of(p, KIND_PHASOR), wm, p_charge_w)
 
 
 @njit(cache=True)
@@ -207,7 +197,8 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     k_g = p[RG] / p[RW]
     m_eff = p[M_KG] + p[J_ROT] * k_g * k_g
     cap_as = p[CAP_AH] * 3600.0 * p[NP]
-    r_pack = p[NS] * p[RCELL] / p[NP]
+    pack = pack_of(p)
+    r_pack = pack.r_pack
     roll_n = p[M_KG] * p[G] * p[CRR] * math.cos(grade)
     grade_n = p[M_KG] * p[G] * math.sin(grade)
     r, emf, poles, b_visc = p[R_PH], p[EMF], p[POLES], p[B_VISC]
@@ -287,7 +278,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             s0, s1, s2 = n0, n1, n2
             # Battery and energy accounts, as in the forward kernel.
             p_term = battery_power_w(pe, p[ETA_INV])
-            current = current_for_power_a(p_term, voc, r_pack)
+            current = current_for_power_a(pack, p_term, voc)
             if not math.isfinite(current):
                 code = FAIL_POWER
                 break

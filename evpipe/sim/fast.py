@@ -133,7 +133,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     k_g = p[K.RG] / p[K.RW]
     m_eff = p[K.M_KG] + p[K.J_ROT] * k_g * k_g
     cap_as = p[K.CAP_AH] * 3600.0 * p[K.NP]
-    r_pack = p[K.NS] * p[K.RCELL] / p[K.NP]
+    pack = K.pack_of(p)
+    r_pack = pack.r_pack
     roll_n = p[K.M_KG] * p[K.G] * p[K.CRR] * math.cos(grade)
     grade_n = p[K.M_KG] * p[K.G] * math.sin(grade)
     aero_k = 0.5 * p[K.RHO] * p[K.AREA] * p[K.CD]
@@ -181,7 +182,7 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
             p_motor = t_em * wm_mid + k_cu * t_em * t_em
             p_term = p_motor * (inv_eta_inv if p_motor >= 0.0 else eta_inv)
             if r_pack > 0.0:
-                current = current_for_power_a(p_term, voc, r_pack)
+                current = current_for_power_a(pack, p_term, voc)
             else:
                 current = p_term * inv_voc
             aero_n = aero_k * v * v
