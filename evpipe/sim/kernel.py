@@ -240,8 +240,9 @@ def _lane_pack(S, l):
                       S[ICHGMAX + l], S[VMAXPACK + l])
 
 
-@njit(cache=True, error_model="numpy")
-def _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
+@njit(cache=True, error_model="numpy", inline="always")
+def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+             chunks):
     """One step of every live lane (the vectorised loop); count live, inert and off lanes.
 
     A lane is at its own step KL: ahead of k only once it advanced in closed form, which it may
@@ -249,10 +250,15 @@ def _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_fr
     many steps as move its SoC by SKIP_SOC (the rest when it draws no current), at the current
     of the chunk's midpoint OCV, when that midpoint lies on the lane's OCV segment (one step
     otherwise). Inert: out, or stood still through its step with no torque, no error and no
-    demand left. Off: left its OCV segment (the caller moves it on).
+    demand left. Off: left its OCV segment, or deferred (the caller moves it on). Lanes lo..hi-1.
+
+    `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
+    settled on the tail is deferred: not committed, left for the caller to advance in closed
+    form one lane at a time. Computed in every lane, the closed form would cost a third of
+    every step.
     """
     n_live = n_inert = n_off = 0
-    for l in range(nl):
+    for l in range(lo, hi):
         live = S[LIVE + l] > 0.0
         kl = S[KL + l]
         tail = kl >= steady_from
@@ -308,7 +314,8 @@ def _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_fr
         calm = S[CALM + l] + 1.0 if settled else 0.0
         steps = 1.0
         inv_cap = S[INVCAP + l]
-        if tail and calm >= STEADY_STEPS and math.isfinite(current):
+        settled_tail = tail and calm >= STEADY_STEPS
+        if chunks and settled_tail and math.isfinite(current):
             rate = abs(current) * dt * inv_cap  # SoC change per step
             chunk = n - kl
             if rate > 0.0:
@@ -321,7 +328,8 @@ def _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_fr
         h = steps * dt
         # Commit (or keep the state of a lane that is out or fails now). Every store is
         # unconditional: masked stores would stall the next step's loads.
-        ok = live and math.isfinite(current)
+        defer = settled_tail and not chunks  # left to the caller's closed-form pass
+        ok = live and math.isfinite(current) and not defer
         g = h if ok else 0.0  # the step's weight in the accounts
         soc_new = soc - current * h * inv_cap if ok else soc
         v_end = v_new if ok else v
@@ -369,16 +377,30 @@ def _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_fr
         S[VMAXR + l] = max(v_max, v_end)
         S[KL + l] = kl + n_steps
         fail = float(state_failure(v_end, soc_new))
-        code = fail if ok else (FAIL_POWER if live else code0)
+        code = fail if ok else (FAIL_POWER if live and not defer else code0)
         S[CODE + l] = code
-        done = not ok or code != 0 or kl + steps >= n
+        done = not (ok or defer) or code != 0 or kl + steps >= n
         S[LIVE + l] = 0.0 if done else 1.0
         S[DID + l] = 1.0 if ok else 0.0
         n_live += not done
-        n_off += ok and not S[SEGLO + l] <= soc_new < S[SEGHI + l]
-        n_inert += not ok or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
-                              and e_prev == 0.0 and steps == 1.0 and kl == k)
+        n_off += defer or (ok and not S[SEGLO + l] <= soc_new < S[SEGHI + l])
+        n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
+                                         and e_prev == 0.0 and steps == 1.0 and kl == k)
     return n_live, n_inert, n_off
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
+    """`_advance` of lanes 0..nl-1, vectorised; settled lanes are deferred (not committed)."""
+    return _advance(S, 0, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                    False)
+
+
+@njit(cache=True, error_model="numpy")
+def _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
+    """`_advance` of lane l alone, with the closed-form advance of a settled state."""
+    return _advance(S, l, l + 1, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from,
+                    n, True)
 
 
 @njit(cache=True, error_model="numpy")
@@ -488,12 +510,18 @@ def _group(P, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_
     k = 0
     while k < n:
         ref_k = ref[k]
-        n_live, n_inert, n_off = _advance(S, nl, kind, full_demand, k, ref_k, ref_tail, dt,
-                                          1.0 / dt, steady_from, n)
+        n_live, n_inert, n_off = _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail,
+                                                dt, 1.0 / dt, steady_from, n)
         if n_off:
             for l in range(nl):
+                if S[LIVE + l] > 0.0 and S[DID + l] == 0.0:  # deferred: settled on the tail
+                    _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
+                                     steady_from, n)
                 if S[LIVE + l] > 0.0 and not S[SEGLO + l] <= S[SOC + l] < S[SEGHI + l]:
                     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
+            n_live = 0
+            for l in range(nl):
+                n_live += S[LIVE + l] > 0.0
         if want_trace and k % stride == 0:
             _record(S, nl, trace, k // stride, ref_k)
         if n_live == 0:
