@@ -1,9 +1,14 @@
-"""Wall time of the paper-sized study (NSGA-II, pop 100 x 100 generations) in a fresh DuckDB.
+"""Wall time of the paper-sized study (NSGA-II, pop 100 x 100 generations) with its report.
 
     .venv/bin/python benchmarks/study.py [--pop 100] [--gen 100] [--seed 0] [--optimizer nsga2]
+                                         [--db file|memory] [--no-report]
 
-Prints the hypervolume and feasible count every 10 generations, the Table-2 summary, and one
-JSON line: {"benchmark": "study", "pop": ..., "n_gen": ..., "evaluations": ..., "wall_s": ...}.
+What `make run` does after composing the config, in a temporary directory: open a fresh
+results store (a DuckDB file, or `--db memory`), run the study, then `select_and_trace` and
+`write_report` (the report goes into the temporary directory). Prints the hypervolume and
+feasible count every 10 generations, the Table-2 summary, the time of each part, and one JSON
+line: {"benchmark": "study", ..., "wall_s": ..., "study_s": ..., "select_trace_s": ...,
+"report_s": ...}; `wall_s` is the whole thing.
 """
 
 from __future__ import annotations
@@ -17,31 +22,50 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from tabulate import tabulate
 
+from evpipe import report
 from evpipe.db import Store
 from evpipe.optimize import main
 
 CONF = Path(__file__).resolve().parent.parent / "conf"
 
 
-def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2") -> dict:
-    """Run the study in a temporary directory and return its statistics."""
+def _config(tmp: str, pop: int, n_gen: int, seed: int, optimizer: str, db: str):
+    url = "duckdb:///:memory:" if db == "memory" else f"duckdb:///{tmp}/bench.duckdb"
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(
+            "config",
+            overrides=[
+                "+experiment=nedc_pareto",
+                f"optimizer={optimizer}",
+                f"db.url={url}",
+                f"optimizer.checkpoint_dir={tmp}/checkpoints",
+                f"optimizer.pop_size={pop}",
+                f"optimizer.n_gen={n_gen}",
+                f"seed={seed}",
+            ],
+        )
+
+
+def _timed(parts: dict[str, float], name: str, fn, *args):
+    """Call fn(*args), adding its wall time to parts[name]."""
+    start = time.perf_counter()
+    out = fn(*args)
+    parts[name] = round(time.perf_counter() - start, 2)
+    return out
+
+
+def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "file",
+        with_report: bool = True) -> dict:
+    """Run the study (and its report) in a temporary directory and return its statistics."""
+    parts: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-            cfg = compose(
-                "config",
-                overrides=[
-                    "+experiment=nedc_pareto",
-                    f"optimizer={optimizer}",
-                    f"db.url=duckdb:///{tmp}/bench.duckdb",
-                    f"optimizer.checkpoint_dir={tmp}/checkpoints",
-                    f"optimizer.pop_size={pop}",
-                    f"optimizer.n_gen={n_gen}",
-                    f"seed={seed}",
-                ],
-            )
-        store = Store(cfg.db.url)
+        cfg = _config(tmp, pop, n_gen, seed, optimizer, db)
         start = time.perf_counter()
-        run_id = main(cfg, store)
+        store = _timed(parts, "open_s", Store, cfg.db.url)
+        run_id = _timed(parts, "study_s", main, cfg, store)
+        if with_report:
+            _timed(parts, "select_trace_s", report.select_and_trace, cfg, store, run_id)
+            _timed(parts, "report_s", report.write_report, store, run_id, f"{tmp}/reports")
         wall_s = time.perf_counter() - start
         gens = store.read_sql(
             "SELECT generation, n_evals, n_new, n_feasible, hypervolume FROM generations "
@@ -52,18 +76,23 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2") -> dict:
         store.close()
     shown = gens[(gens["generation"] % 10 == 0) | (gens["generation"] == 1)]
     print(tabulate(shown, headers="keys", showindex=False, floatfmt=("g", "g", "g", "g", ".4f")))
+    print(tabulate([(k.removesuffix("_s"), v) for k, v in parts.items()]
+                   + [("whole", round(wall_s, 2))], headers=["part", "wall time (s)"]))
+    evaluations = int(gens["n_evals"].sum())
     return {
         "benchmark": "study",
         "optimizer": optimizer,
+        "db": db,
         "pop": pop,
         "n_gen": n_gen,
         "seed": seed,
-        "evaluations": int(gens["n_evals"].sum()),
+        "evaluations": evaluations,
         "simulated": int(gens["n_new"].sum()),
         "pareto_designs": n_pareto,
         "final_hypervolume": float(gens["hypervolume"].iloc[-1]),
         "wall_s": round(wall_s, 2),
-        "ms_per_design": round(1000 * wall_s / max(int(gens["n_evals"].sum()), 1), 2),
+        **parts,
+        "ms_per_design": round(1000 * parts["study_s"] / max(evaluations, 1), 2),
     }
 
 
@@ -73,5 +102,10 @@ if __name__ == "__main__":
     parser.add_argument("--gen", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--optimizer", default="nsga2", help="a conf/optimizer option")
+    parser.add_argument("--db", choices=("file", "memory"), default="file",
+                        help="results store: a DuckDB file in the temporary directory, or memory")
+    parser.add_argument("--no-report", action="store_true",
+                        help="the study alone (no selections, traces or report)")
     args = parser.parse_args()
-    print(json.dumps(run(args.pop, args.gen, args.seed, args.optimizer)))
+    print(json.dumps(run(args.pop, args.gen, args.seed, args.optimizer, args.db,
+                         not args.no_report)))

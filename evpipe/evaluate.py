@@ -5,6 +5,10 @@ design_id, the variables, status, failure_reason, battery_mass_kg, feasible, con
 cached and every `<scenario>.<metric>`. Designs already in the database with the same variables
 and model_hash are read back instead of simulated; duplicates inside a batch are simulated once.
 Every row of X is stored (reused ones with `cached_from`), so each evaluation of a run is a row.
+
+The cache is looked up in memory: an Evaluator reads the keys stored under its model_hash once,
+at its first lookup, and adds every batch it writes. A design that another process stores after
+that read is simulated again (with the same numbers) instead of reused.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.contract import ALIASES
+from evpipe.db.store import design_keys
 from evpipe.problem import Problem
 
 log = logging.getLogger(__name__)
@@ -78,11 +83,11 @@ def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     """Long metrics (row, scenario, metric, value) to n rows of sorted `<scenario>.<metric>`."""
     if metrics.empty:
         return pd.DataFrame(index=range(n))
-    keyed = metrics.assign(key=metrics["scenario"] + "." + metrics["metric"])
-    wide = keyed.pivot(index="row", columns="key", values="value").astype(float)
-    wide = wide.reindex(index=range(n), columns=sorted(wide.columns))
-    wide.columns.name = None
-    return wide
+    keys = metrics["scenario"].astype(str) + "." + metrics["metric"].astype(str)
+    codes, names = pd.factorize(keys, sort=True)
+    table = np.full((n, len(names)), np.nan)
+    table[metrics["row"].to_numpy("int64"), codes] = metrics["value"].to_numpy("float64")
+    return pd.DataFrame(table, columns=list(names))
 
 
 class Evaluator:
@@ -117,6 +122,7 @@ class Evaluator:
             for alias, path in ALIASES.items()
             if alias not in self.variables
         }
+        self._index: dict[tuple, tuple[int, bool]] | None = None  # cache key -> (design_id, ok)
 
     def close(self) -> None:
         """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
@@ -128,32 +134,55 @@ class Evaluator:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def __call__(self, X: pd.DataFrame, generation: int | None = None) -> pd.DataFrame:
-        """Evaluate, store in one transaction and return the wide results of the rows of X."""
+    def __call__(
+        self,
+        X: pd.DataFrame,
+        generation: int | None = None,
+        after_store: Callable[[pd.DataFrame], None] | None = None,
+    ) -> pd.DataFrame:
+        """Evaluate, store in one transaction and return the wide results of the rows of X.
+
+        `after_store(wide)` runs in the same database session right after the write (a study
+        records its generation there, so that a generation opens the database file once).
+        """
         X = self.designs(X)
         unique, inverse = self._unique(X)
-        results, cached_from = self._lookup(unique)
-        metric_columns = [c for c in results.columns if c not in STATUS_COLUMNS]
-        wide = pd.concat([X, results.iloc[inverse].reset_index(drop=True)], axis=1)
-        wide = wide.assign(**self.fixed)
-        wide["feasible"] = self.problem.feasible(wide)
-        wide["constraint_violation"] = self.problem.violation(wide)
-        wide["cached_from"] = cached_from.iloc[inverse].reset_index(drop=True)
-        ids = self.store.write_designs(
-            self.run_id,
-            self._store_frame(wide),
-            _long_metrics(wide[metric_columns]),
-            generation=generation,
-        )
-        wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
-        wide["cached"] = wide.pop("cached_from").notna()
+        hits = self._cache_hits(unique)
+        simulated = self._simulate(unique, hits)
+        with self.store.session():  # read-back, write and after_store: one open of the file
+            results = self._combine(hits, simulated)
+            wide = self._wide(X, results.iloc[inverse], hits.iloc[inverse])
+            metric_columns = [c for c in results.columns if c not in STATUS_COLUMNS]
+            wide = self._write(wide, metric_columns, generation)
+            if after_store is not None:
+                after_store(wide)
         if len(unique) < len(X):
             log.info(
                 "%d of %d designs are duplicates in this batch: simulated once",
                 len(X) - len(unique),
                 len(X),
             )
-        log.info("reused %d of %d from cache", int(cached_from.notna().sum()), len(unique))
+        log.info("reused %d of %d from cache", int(hits.notna().sum()), len(unique))
+        return wide
+
+    def _wide(self, X: pd.DataFrame, results: pd.DataFrame, cached_from: pd.Series):
+        """Rows of X with their results, fixed aliases, feasibility and cache origin."""
+        wide = pd.concat([X, results.reset_index(drop=True)], axis=1).assign(**self.fixed)
+        wide["constraint_violation"] = self.problem.violation(wide)
+        wide["feasible"] = wide["constraint_violation"].to_numpy() <= 0.0  # Problem.feasible
+        wide["cached_from"] = cached_from.reset_index(drop=True)
+        return wide
+
+    def _write(self, wide: pd.DataFrame, metric_columns: list[str], generation) -> pd.DataFrame:
+        """Store the batch (one transaction), remember it for the cache; the ordered wide rows."""
+        stored = self._store_frame(wide)
+        ids = self.store.write_designs(
+            self.run_id, stored, _long_metrics(wide[metric_columns]), generation=generation
+        )
+        if self._index is not None:
+            self._remember(design_keys(stored), ids, stored["status"])
+        wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
+        wide["cached"] = wide.pop("cached_from").notna()
         return self._order(wide)
 
     def designs(self, X: pd.DataFrame) -> pd.DataFrame:
@@ -161,25 +190,28 @@ class Evaluator:
         missing = [v for v in self.variables if v not in X.columns]
         if missing:
             raise ConfigError(f"designs: missing variable columns {missing}; need {self.variables}")
-        X = X[self.variables].reset_index(drop=True).astype(float)
-        for name in self.int_variables:
-            X[name] = np.rint(X[name]).astype("int64")
-        return X
+        values = X[self.variables].to_numpy(dtype=float)
+        return pd.DataFrame({
+            name: np.rint(column).astype("int64") if name in self.int_variables else column
+            for name, column in zip(self.variables, values.T, strict=True)
+        })
 
     def stored(self, generation: int) -> pd.DataFrame | None:
         """The wide rows already stored for this run and generation (None if there are none)."""
-        designs = self.store.read_sql(
-            "SELECT design_id, ns, np, emf, rg, params_json, feasible, constraint_violation, "
-            "cached_from FROM designs WHERE run_id = :run_id AND generation = :gen "
-            "ORDER BY design_id",
-            {"run_id": self.run_id, "gen": int(generation)},
-        )
-        if designs.empty:
-            return None
+        with self.store.session():
+            designs = self.store.read_sql(
+                "SELECT design_id, ns, np, emf, rg, params_json, feasible, constraint_violation, "
+                "cached_from FROM designs WHERE run_id = :run_id AND generation = :gen "
+                "ORDER BY design_id",
+                {"run_id": self.run_id, "gen": int(generation)},
+            )
+            if designs.empty:
+                return None
+            back = self._read_back(designs["design_id"].tolist())
         params = [json.loads(p or "{}") for p in designs.pop("params_json")]
         for name in self.dotted:
             designs[name] = [p[name] for p in params]
-        wide = pd.concat([designs, self._read_back(designs["design_id"].tolist())], axis=1)
+        wide = pd.concat([designs, back], axis=1)
         wide["design_id"] = wide["design_id"].astype("Int64")
         wide["feasible"] = wide["feasible"].astype(bool)
         wide["cached"] = wide.pop("cached_from").notna()
@@ -191,33 +223,59 @@ class Evaluator:
         first = pd.Series(np.arange(len(X))).groupby(codes).first().to_numpy()
         return X.iloc[first].reset_index(drop=True), codes
 
-    def _lookup(self, unique: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
-        """Results of the unique designs (cache first, then simulation) and their cache origin."""
-        hits = pd.Series(pd.NA, index=range(len(unique)), dtype="Int64")
-        if self.use_cache:
-            keys = self._keys(unique.assign(**self.fixed))
-            hits = self.store.cached(self.model_hash, keys)["design_id"].reset_index(drop=True)
+    def _cache_hits(self, unique: pd.DataFrame) -> pd.Series:
+        """design_id of the stored design to reuse for each unique design (NA: simulate it)."""
+        if not self.use_cache:
+            return pd.Series(pd.NA, index=range(len(unique)), dtype="Int64")
+        if self._index is None:
+            self._index = {}
+            stored = self.store.cache_index(self.model_hash)
+            self._remember(stored, stored["design_id"], stored["status"])
+        keys = _key_tuples(design_keys(self._keys(unique.assign(**self.fixed))))
+        return pd.Series([self._index.get(k, (None,))[0] for k in keys], dtype="Int64")
+
+    def _simulate(self, unique: pd.DataFrame, hits: pd.Series) -> pd.DataFrame | None:
+        """Status and metrics of the unique designs the cache lacks, on their positions in
+        `unique` (None when every design is cached). No database access."""
+        miss = hits.isna().to_numpy()
+        if not miss.any():
+            return None
+        status, metrics = self.backend(unique[miss].reset_index(drop=True))
+        simulated = pd.concat(
+            [status.reset_index(drop=True), wide_metrics(metrics, int(miss.sum()))], axis=1
+        )
+        return simulated.set_index(np.flatnonzero(miss))
+
+    def _combine(self, hits: pd.Series, simulated: pd.DataFrame | None) -> pd.DataFrame:
+        """Results of every unique design: read back from the cache, or simulated."""
         hit = hits.notna().to_numpy()
         parts = []
         if hit.any():
             parts.append(self._read_back(hits[hit].tolist()).set_index(np.flatnonzero(hit)))
-        if (~hit).any():
-            status, metrics = self.backend(unique[~hit].reset_index(drop=True))
-            simulated = pd.concat(
-                [status.reset_index(drop=True), wide_metrics(metrics, int((~hit).sum()))], axis=1
-            )
-            parts.append(simulated.set_index(np.flatnonzero(~hit)))
-        return _normalise(pd.concat(parts).sort_index()), hits
+        if simulated is not None:
+            parts.append(simulated)
+        return _normalise(pd.concat(parts).sort_index())
+
+    def _remember(self, keys: pd.DataFrame, design_ids, statuses: pd.Series) -> None:
+        """Add stored designs (their key columns, ids and statuses) to the in-memory cache
+        index, keeping the store's preference: an ok design over a failed one, then the
+        oldest."""
+        ok = (statuses == "ok").tolist()
+        for key, design_id, good in zip(_key_tuples(keys), design_ids, ok, strict=True):
+            known = self._index.get(key)
+            if known is None or (good and not known[1]):
+                self._index[key] = (int(design_id), good)
 
     def _read_back(self, ids: list[int]) -> pd.DataFrame:
         """Stored status and metrics of design ids, as wide rows in the order of ids."""
         id_list = ", ".join(str(int(i)) for i in ids)
-        designs = self.store.read_sql(
-            f"SELECT design_id, {', '.join(STATUS_COLUMNS)} FROM designs "
-            f"WHERE design_id IN ({id_list})"
-        )
+        with self.store.session():
+            designs = self.store.read_sql(
+                f"SELECT design_id, {', '.join(STATUS_COLUMNS)} FROM designs "
+                f"WHERE design_id IN ({id_list})"
+            )
+            metrics = self.store.metrics_for(ids)
         designs = designs.set_index("design_id").loc[ids].reset_index(drop=True)
-        metrics = self.store.metrics_for(ids)
         position = {int(d): i for i, d in enumerate(ids)}
         metrics["row"] = metrics["design_id"].map(position)
         return _normalise(pd.concat([designs, wide_metrics(metrics, len(ids))], axis=1))
@@ -258,16 +316,25 @@ def _normalise(results: pd.DataFrame) -> pd.DataFrame:
 
 
 def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
-    """Wide `<scenario>.<metric>` columns back to long rows (row, scenario, metric, value)."""
-    long = (
-        wide.rename_axis("row")
-        .reset_index()
-        .melt(id_vars="row", var_name="key", value_name="value")
+    """Wide `<scenario>.<metric>` columns back to long rows (row, scenario, metric, value),
+    ordered by row, scenario, metric."""
+    pairs = sorted((*str(c).split(".", 1), c) for c in wide.columns)
+    n, k = len(wide), len(pairs)
+    values = wide[[c for _, _, c in pairs]].to_numpy("float64")
+    return pd.DataFrame(
+        {
+            "row": np.repeat(np.arange(n), k),
+            "scenario": np.tile(np.array([p[0] for p in pairs], dtype=object), n),
+            "metric": np.tile(np.array([p[1] for p in pairs], dtype=object), n),
+            "value": values.ravel(),
+        }
     )
-    long[["scenario", "metric"]] = long.pop("key").str.split(".", n=1, expand=True)
-    return long[["row", "scenario", "metric", "value"]].sort_values(
-        ["row", "scenario", "metric"], ignore_index=True
-    )
+
+
+def _key_tuples(keys: pd.DataFrame) -> list[tuple]:
+    """The cache key (ns, np, emf, rg, params_json) of each row, as Python values."""
+    return list(zip(*(keys[c].tolist() for c in ("ns", "np", "emf", "rg", "params_json")),
+                    strict=True))
 
 
 def _plain(value):

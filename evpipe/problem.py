@@ -111,8 +111,7 @@ class Problem:
 
     def valid(self, wide: pd.DataFrame) -> np.ndarray:
         """True where the design simulated and every value the problem reads is finite."""
-        finite = np.isfinite(self.values(wide).to_numpy()).all(axis=1)
-        return finite & (wide["status"].to_numpy() == "ok")
+        return _valid(wide, self.values(wide))
 
     def objectives(self, wide: pd.DataFrame) -> np.ndarray:
         """F (n x n_obj) in minimisation form; missing values become INVALID_F."""
@@ -125,7 +124,7 @@ class Problem:
         """G (n x (n_constr + 1)) in `<= 0` form, normalised; the last column flags invalid rows."""
         values = self.values(wide)
         columns = [_normalised(c, values[c.key].to_numpy()) for c in self.constraint_specs]
-        valid = np.where(self.valid(wide), 0.0, INVALID_CV)
+        valid = np.where(_valid(wide, values), 0.0, INVALID_CV)
         G = np.column_stack([*columns, valid]) if columns else valid[:, None]
         return np.where(np.isfinite(G), G, 0.0)
 
@@ -136,6 +135,11 @@ class Problem:
     def feasible(self, wide: pd.DataFrame) -> np.ndarray:
         """True where the design satisfies every constraint."""
         return self.violation(wide) <= 0.0
+
+
+def _valid(wide: pd.DataFrame, values: pd.DataFrame) -> np.ndarray:
+    """Rows that simulated and have every value the problem reads finite."""
+    return np.isfinite(values.to_numpy()).all(axis=1) & (wide["status"].to_numpy() == "ok")
 
 
 def _normalised(c: Constraint, v: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 import sqlalchemy as sa
 from db_synth import PAIRS, batch, run_kwargs, two_studies
+from filelock import FileLock, Timeout
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
 from evpipe.db.schema import metadata, view_column
@@ -361,6 +362,64 @@ def test_live_run_of_this_process_is_not_marked_interrupted(store, path):
     assert Store(f"duckdb:///{path}").run(run_id)["status"] == "running"
 
 
+# sessions -------------------------------------------------------------------------------------
+def _count_opens(store: Store, monkeypatch) -> list:
+    opened = []
+    real = store.db._open
+    monkeypatch.setattr(store.db, "_open", lambda: opened.append(1) or real())
+    return opened
+
+
+def test_session_opens_the_file_once_for_several_transactions(store, monkeypatch):
+    opened = _count_opens(store, monkeypatch)
+    run_id = store.start_run(**run_kwargs())
+    assert len(opened) == 1
+    d, m = batch(3)
+    with store.session():
+        ids = store.write_designs(run_id, d, m, generation=0)
+        store.write_generation(run_id, 0, n_evals=3, n_new=3, n_feasible=1)
+        with store.session():  # nested: the same connection
+            assert store.designs(run_id)["design_id"].tolist() == ids
+    assert len(opened) == 2
+    assert len(store.read_sql("SELECT * FROM generations")) == 1
+    assert len(opened) == 3
+
+
+def test_session_holds_the_lock_only_while_open(store, path):
+    other = FileLock(f"{path}.lock", timeout=0.2)
+    with store.session():
+        with pytest.raises(Timeout):
+            other.acquire()
+    with other:
+        pass
+    opened = subprocess.run([sys.executable, "-c", f"import duckdb; duckdb.connect({str(path)!r})"],
+                            capture_output=True, text=True, timeout=60)
+    assert opened.returncode == 0, opened.stderr  # DuckDB's own lock on the file is gone too
+
+
+def test_failed_transaction_in_a_session_rolls_back_only_itself(store):
+    run_id = store.start_run(**run_kwargs())
+    d, m = batch(3)
+    with store.session():
+        store.write_designs(run_id, d, m)
+        with pytest.raises(StoreError, match="unknown run_id"):
+            store.write_designs("nope", d, m)
+        store.write_generation(run_id, 0, n_evals=3, n_new=3, n_feasible=1)
+    assert len(store.designs()) == 3 and len(store.metrics()) == len(m)
+    assert len(store.read_sql("SELECT * FROM generations")) == 1
+
+
+def test_a_session_makes_other_processes_wait_for_it(path, store):
+    url = f"duckdb:///{path}"
+    with store.session():
+        writer = _writer(url, "waits", 1, 4)
+        time.sleep(1.0)
+        assert writer.poll() is None  # blocked on the lock
+    out, err = writer.communicate(timeout=60)
+    assert writer.returncode == 0, err
+    assert len(store.designs()) == 4
+
+
 # PostgreSQL -----------------------------------------------------------------------------------
 @pytest.mark.postgres
 def test_schema_view_and_cache_work_on_postgresql():
@@ -384,3 +443,17 @@ def test_schema_view_and_cache_work_on_postgresql():
             assert len(readonly.read_sql(sql)) >= 1, sql
         store.close()
         readonly.close()
+
+
+@pytest.mark.postgres
+def test_postgresql_session_keeps_one_connection():
+    with postgres_schema() as url:
+        store = Store(url)
+        pid = "SELECT pg_backend_pid() AS pid"
+        with store.session():
+            run_id = store.start_run(**run_kwargs())
+            d, m = batch(2)
+            store.write_designs(run_id, d, m)
+            assert store.read_sql(pid)["pid"].tolist() == store.read_sql(pid)["pid"].tolist()
+            assert len(store.designs(run_id)) == 2
+        store.close()

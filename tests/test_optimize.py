@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -30,6 +34,7 @@ from evpipe.runinfo import run_record
 from tests.conftest import CONF, compose_cfg
 
 SMALL = ("optimizer.pop_size=12", "optimizer.n_gen=5")
+HERE = Path(__file__).parent
 
 
 def _cfg(tmp_path, *overrides, db="study.duckdb"):
@@ -111,6 +116,56 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
     pd.testing.assert_frame_equal(ev.stored(1), first)
 
 
+def test_cache_index_is_read_at_the_first_lookup_then_kept_in_memory(tmp_path, simulated):
+    cfg = _cfg(tmp_path)
+    store = Store(cfg.db.url)
+    X = pd.DataFrame({"ns": [80], "np": [5], "emf": [1.0], "rg": [6.0]})
+    Y = X.assign(np=4)
+    ev = Evaluator(cfg, store, store.start_run(**run_record(cfg)))
+    ev(X)
+    other = Store(cfg.db.url)  # stands for another process sharing the database
+    stored_y = Evaluator(cfg, other, other.start_run(**run_record(cfg)))(Y)
+    again_y = ev(Y)  # stored after ev read the index: simulated again, with the same numbers
+    assert not again_y["cached"].any() and simulated["rows"] == 3
+    same = ["design_id", "cached"]
+    pd.testing.assert_frame_equal(again_y.drop(columns=same), stored_y.drop(columns=same))
+    assert ev(X)["cached"].all()  # its own designs are in the index
+    later = Evaluator(cfg, store, store.start_run(**run_record(cfg)))
+    assert later(pd.concat([X, Y]))["cached"].all() and simulated["rows"] == 3
+
+
+def test_cache_index_matches_other_varied_parameters(tmp_path, simulated):
+    cfg = _cfg(tmp_path)
+    store = Store(cfg.db.url)
+    variables = ["ns", "np", "emf", "rg", "vehicle.mass_kg"]
+    X = pd.DataFrame({"ns": [80, 80], "np": [5, 5], "emf": [1.0, 1.0], "rg": [6.0, 6.0],
+                      "vehicle.mass_kg": [1500.0, 1600.0]})
+    Evaluator(cfg, store, store.start_run(**run_record(cfg)), variables=variables)(X.iloc[:1])
+    later = Evaluator(cfg, store, store.start_run(**run_record(cfg)), variables=variables)
+    assert later(X)["cached"].tolist() == [True, False] and simulated["rows"] == 2
+
+
+def test_study_holds_no_lock_while_simulating(tmp_path, monkeypatch):
+    cfg = _cfg(tmp_path, *SMALL)
+    env = dict(os.environ, PYTHONPATH=str(HERE))
+    real, writers = evpipe.simulate, []
+
+    def simulate_while_another_process_writes(cfg_, designs, traces=False):
+        if len(writers) < 2:  # would wait for the lock (and time out) if the study held it
+            writers.append(subprocess.run(
+                [sys.executable, str(HERE / "db_writer.py"), cfg.db.url, "other", "1", "3"],
+                capture_output=True, text=True, env=env, timeout=60))
+        return real(cfg_, designs, traces=traces)
+
+    monkeypatch.setattr(evpipe, "simulate", simulate_while_another_process_writes)
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    assert [w.returncode for w in writers] == [0, 0], [w.stderr[-500:] for w in writers]
+    counts = store.read_sql("SELECT run_id, count(*) AS n FROM designs GROUP BY run_id")
+    assert sorted(counts["n"]) == [3, 3, 60]
+    assert counts.set_index("run_id").loc[run_id, "n"] == 60
+
+
 def test_evaluator_without_cache_simulates_again(tmp_path, simulated):
     cfg = _cfg(tmp_path, "db.cache=false")
     store = Store(cfg.db.url)
@@ -160,9 +215,9 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     problem = Problem(variables, (Objective("zdt.f1", "min"), Objective("zdt.f2", "min")))
     ids = iter(range(1_000_000))
 
-    def batch(X, generation):
+    def batch(X, generation, after_store):
         F = zdt.evaluate(X.to_numpy())
-        return X.assign(
+        wide = X.assign(
             design_id=[next(ids) for _ in range(len(X))],
             status="ok",
             cached=False,
@@ -170,6 +225,8 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
             constraint_violation=0.0,
             **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]},
         )
+        after_store(wide)
+        return wide
 
     class Generations:
         rows = []

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 
 import evpipe
 from evpipe.db import Store
-from evpipe.report import select_and_trace, write_report
+from evpipe.report import render, select_and_trace, write_report
 from evpipe.report.__main__ import main
 from evpipe.report.data import non_dominated
 from evpipe.report.labels import fmt, label, unit
@@ -134,6 +134,21 @@ def test_report_files_html_links_and_figures(study):
         assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
         svg = png.with_suffix(".svg")
         assert ET.parse(svg).getroot().tag.endswith("svg")
+
+
+def _figure_bytes(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix in (".png", ".svg")}
+
+
+@pytest.mark.parametrize("helper", ["one core", "helper fails"])
+def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkeypatch, helper):
+    store, _, run_id, _, index = study
+    if helper == "one core":
+        monkeypatch.setattr(render, "_cores", lambda: 1)
+    else:  # the helper exits with an error at once: this process draws its figures
+        monkeypatch.setattr(render.sys, "executable", "false")
+    again = write_report(store, run_id, tmp_path / "again")
+    assert _figure_bytes(again.parent) == _figure_bytes(index.parent)
 
 
 def tables(md: str) -> list[str]:

@@ -1,24 +1,32 @@
 """Connections to the results database under an inter-process lock.
 
 DuckDB admits one process at a time on a file (a read-only opener is refused too while a writer
-holds it). So for a file database every operation opens a connection, runs one transaction and
-closes it again, all while holding `<db file>.lock` (an OS file lock, released by the kernel even
-when the holder is killed). Waiting for the lock is bounded by `lock_timeout_s`. Server databases
-(PostgreSQL) handle concurrency themselves and keep a normal connection pool.
+holds it). So evpipe never keeps a DuckDB file open: a *session* takes the OS file lock
+`<db file>.lock` (released by the kernel even when the holder is killed), opens the file, runs one
+or more transactions and closes the file again before releasing the lock. Every `begin()` outside
+a session is a session of one transaction. Waiting for the lock is bounded by `lock_timeout_s`.
+
+Opening a file is an ATTACH to a DuckDB instance kept in memory for the `Database` (a few ms),
+not a new instance per session (~15 ms); DETACH closes the file and releases DuckDB's own lock on
+it, so other processes can open it. Server databases (PostgreSQL) handle concurrency themselves
+and keep a normal connection pool; a session holds one pooled connection.
 """
 
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import duckdb
 import sqlalchemy as sa
 from filelock import FileLock, Timeout
-from sqlalchemy.pool import NullPool, StaticPool
+from sqlalchemy.pool import StaticPool
 
 DEFAULT_URL = "duckdb:///runs/evpipe.duckdb"
 DEFAULT_LOCK_TIMEOUT_S = 120.0
 _RETRY_S = 0.1
+_ALIAS = "evpipe"  # catalog name of an attached DuckDB file (views bind inside their own catalog)
 
 
 class StoreError(RuntimeError):
@@ -50,21 +58,23 @@ class Database:
         database = self.url.database or ""
         self.in_memory = self.dialect == "duckdb" and database in ("", ":memory:")
         self.path = None
+        engine_url = self.url
         if self.dialect == "duckdb" and not self.in_memory:
             # absolute, so a later chdir (Hydra job.chdir) cannot switch to another file
             self.path = Path(database).expanduser().resolve()
             self.url = self.url.set(database=str(self.path))
+            engine_url = self.url.set(database=":memory:")  # the file is attached per session
         self._lock = (
             FileLock(f"{self.path}.lock", timeout=self.lock_timeout_s) if self.path else None
         )
-        self.engine = sa.create_engine(self.url, **self._engine_args())
+        # one DuckDB connection serves every thread, so sessions of threads take turns
+        self._threads = threading.RLock()
+        self._session = threading.local()
+        self.engine = sa.create_engine(engine_url, **self._engine_args())
 
     def _engine_args(self) -> dict:
-        if self.in_memory:
+        if self.dialect == "duckdb":
             return {"poolclass": StaticPool}
-        if self.path is not None:
-            args = {"read_only": True} if self.read_only else {}
-            return {"poolclass": NullPool, "connect_args": args}
         if self.read_only and self.dialect == "postgresql":
             options = f"{self.url.query.get('options', '')} -c default_transaction_read_only=on"
             return {"connect_args": {"options": options.strip()}}
@@ -79,20 +89,47 @@ class Database:
         """False only for a database file that has not been created yet."""
         return self.path is None or self.path.exists()
 
+    @property
+    def in_session(self) -> bool:
+        """Whether this thread holds a session (and so, for a file, the lock)."""
+        return getattr(self._session, "conn", None) is not None
+
+    @contextmanager
+    def session(self) -> Iterator[sa.Connection]:
+        """One connection for several transactions, the file lock held throughout.
+
+        Nested sessions (and `begin()` inside one) reuse the outer session's connection.
+        """
+        if self.in_session:
+            yield self._session.conn
+            return
+        deadline = time.monotonic() + self.lock_timeout_s
+        with self._exclusive():
+            conn = self._connect(deadline)
+            self._session.conn = conn
+            try:
+                yield conn
+            finally:
+                self._session.conn = None
+                self._disconnect(conn)
+
     @contextmanager
     def begin(self) -> Iterator[sa.Connection]:
-        """One transaction on a fresh connection, under the file lock; commits unless it raises."""
-        deadline = time.monotonic() + self.lock_timeout_s
-        with self._locked():
-            conn = self._connect(deadline)
-            try:
-                with conn.begin():
-                    yield conn
-            finally:
-                conn.close()
+        """One transaction (in the current session, or a session of its own); commits unless it
+        raises."""
+        with self.session() as conn, conn.begin():
+            yield conn
 
     def dispose(self) -> None:
         self.engine.dispose()
+
+    @contextmanager
+    def _exclusive(self) -> Iterator[None]:
+        if self.dialect != "duckdb":
+            yield
+            return
+        with self._threads, self._locked():
+            yield
 
     @contextmanager
     def _locked(self) -> Iterator[None]:
@@ -117,17 +154,51 @@ class Database:
             self._lock.release()
 
     def _connect(self, deadline: float) -> sa.Connection:
-        """Connect, retrying while a process outside our lock (a duckdb shell) holds the file."""
+        """Connect (for a file: attach it), retrying while a process outside our lock (a duckdb
+        shell) holds the file."""
         while True:
             try:
-                return self.engine.connect()
-            except sa.exc.DBAPIError as exc:
-                reason = _first_line(exc.orig)
-                if "lock" not in reason.lower():
-                    raise StoreError(f"database {self.label} cannot be opened: {reason}") from None
-                if time.monotonic() > deadline:
-                    raise StoreBusy(f"database {self.label} stayed locked: {reason}") from None
-                time.sleep(_RETRY_S)
+                return self._open()
+            except (sa.exc.DBAPIError, duckdb.Error) as exc:
+                self._give_up(_first_line(getattr(exc, "orig", exc)), deadline)
+
+    def _open(self) -> sa.Connection:
+        conn = self.engine.connect()
+        if self.path is not None:
+            try:
+                self._attach(conn)
+            except BaseException:
+                conn.close()
+                raise
+        return conn
+
+    def _give_up(self, reason: str, deadline: float) -> None:
+        """Raise unless the failure is a lock that may still be released before the deadline."""
+        if "lock" not in reason.lower():
+            raise StoreError(f"database {self.label} cannot be opened: {reason}") from None
+        if time.monotonic() > deadline:
+            raise StoreBusy(f"database {self.label} stayed locked: {reason}") from None
+        time.sleep(_RETRY_S)
+
+    def _attach(self, conn: sa.Connection) -> None:
+        raw = conn.connection.driver_connection
+        raw.execute(f"DETACH DATABASE IF EXISTS {_ALIAS}")  # left over by an interrupted DETACH
+        mode = " (READ_ONLY)" if self.read_only else ""
+        raw.execute(f"ATTACH {_literal(str(self.path))} AS {_ALIAS}{mode}")
+        raw.execute(f"USE {_ALIAS}")
+
+    def _disconnect(self, conn: sa.Connection) -> None:
+        try:
+            if self.path is not None and not conn.closed:
+                raw = conn.connection.driver_connection
+                raw.execute("USE memory")
+                raw.execute(f"DETACH DATABASE IF EXISTS {_ALIAS}")
+        finally:
+            conn.close()
+
+
+def _literal(text: str) -> str:
+    return "'" + text.replace("'", "''") + "'"
 
 
 def _first_line(exc: BaseException) -> str:

@@ -9,7 +9,8 @@ import re
 import secrets
 import socket
 import subprocess
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ log = logging.getLogger(__name__)
 
 DESIGN_KEYS = ("ns", "np", "emf", "rg", "params_json")
 _REQUIRED_DESIGN_COLUMNS = ("ns", "np", "emf", "rg", "model_hash", "status", "battery_mass_kg")
-# besides `params` (dict of the other varied parameters, read by _design_keys)
+# besides `params` (dict of the other varied parameters, read by design_keys)
 _OPTIONAL_DESIGN_COLUMNS = ("failure_reason", "feasible", "constraint_violation", "cached_from")
 _PG_SCHEMA_LOCK_KEY = 0x65767069  # serialises schema creation between PostgreSQL clients
 _PID_START_SLACK_S = 2.0
@@ -121,20 +122,16 @@ def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> N
     """Insert a DataFrame inside the open transaction; DuckDB reads it directly (much faster)."""
     columns = [c.name for c in table.columns if c.name in frame.columns]
     if conn.dialect.name != "duckdb":
-        conn.execute(table.insert(), frame[columns].astype(object).where(frame[columns].notna(),
-                                                                        None).to_dict("records"))
+        conn.execute(table.insert(), _records(frame[columns]))
         return
-    raw = conn.connection.driver_connection
-    view = f"_evpipe_insert_{table.name}"
-    raw.register(view, frame[columns])
-    try:
-        names = ", ".join(columns)
-        raw.execute(f"INSERT INTO {table.name} ({names}) SELECT {names} FROM {view}")
-    finally:
-        raw.unregister(view)
+    _evpipe_rows = frame[columns]  # noqa: F841  (read by DuckDB's scan of local DataFrames)
+    names = ", ".join(columns)
+    conn.connection.driver_connection.execute(
+        f"INSERT INTO {table.name} ({names}) SELECT {names} FROM _evpipe_rows"
+    )
 
 
-def _design_keys(frame: pd.DataFrame) -> pd.DataFrame:
+def design_keys(frame: pd.DataFrame) -> pd.DataFrame:
     """The cache key columns (ns, np, emf, rg, params_json) of a designs/variables frame."""
     missing = [c for c in ("ns", "np", "emf", "rg") if c not in frame.columns]
     if missing:
@@ -155,7 +152,15 @@ def _design_keys(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def _frame(result: sa.CursorResult, dtypes: Mapping[str, str] | None = None) -> pd.DataFrame:
-    frame = pd.DataFrame(result.fetchall(), columns=list(result.keys()))
+    """Rows of a result as a DataFrame, columns cast to `dtypes`.
+
+    With dtypes given, a DuckDB result is fetched as a frame by DuckDB itself (some 20x faster
+    than building it from Python tuples); the casts make both paths give the same frame.
+    """
+    if dtypes is not None and result.dialect.name == "duckdb":
+        frame = result.cursor.fetch_df()
+    else:
+        frame = pd.DataFrame(result.fetchall(), columns=list(result.keys()))
     present = {c: t for c, t in (dtypes or {}).items() if c in frame.columns}
     return frame.astype(present) if present else frame
 
@@ -180,7 +185,8 @@ class Store:
 
     `Store(url)` opens (creating if needed) the database, checks its schema version and marks
     runs of this host whose process is gone as 'interrupted'. Every method is one transaction on
-    a short-lived connection, so several processes can share one DuckDB file.
+    a short-lived connection (or on the connection of a `session()`), so several processes can
+    share one DuckDB file.
     """
 
     def __init__(
@@ -192,6 +198,7 @@ class Store:
     ):
         self.db = Database(url, read_only=read_only, lock_timeout_s=lock_timeout_s)
         self.read_only = read_only
+        self._known_runs: set[str] = set()
         if read_only and not self.db.exists():
             raise StoreError(f"no evpipe database at {self.db.label}")
         with self.db.begin() as conn:
@@ -206,6 +213,14 @@ class Store:
 
     def close(self) -> None:
         self.db.dispose()
+
+    @contextmanager
+    def session(self) -> Iterator["Store"]:
+        """Run several Store calls on one connection: for a DuckDB file, one open of the file
+        under its lock instead of one per call. Each call stays its own transaction. Other
+        processes wait for the whole session, so keep slow work (simulation) out of it."""
+        with self.db.session():
+            yield self
 
     def __enter__(self) -> "Store":
         return self
@@ -316,6 +331,7 @@ class Store:
         )
         with self.db.begin() as conn:
             conn.execute(s.runs.insert(), row)
+        self._known_runs.add(run_id)
         return run_id
 
     def resume_run(self, run_id: str) -> None:
@@ -379,30 +395,31 @@ class Store:
         `metrics_long.row` is the positional index into `designs_wide`; NaN values are not
         stored. Returns the new design_ids in row order.
         """
-        rows = self._design_rows(designs_wide)
-        values = self._metric_rows(metrics_long, len(rows))
-        if not rows:
+        rows = self._design_frame(designs_wide)
+        values = self._metric_frame(metrics_long, len(rows))
+        if rows.empty:
             return []
         with self.db.begin() as conn:
             self._require_run(conn, run_id)
-            ids = sorted(
+            ids = np.sort(
                 conn.execute(
                     sa.text(
                         f"SELECT nextval('{s.design_id_seq.name}') "
                         f"FROM generate_series(1, {len(rows)})"
                     )
-                ).scalars()
-            )
-            for design_id, row in zip(ids, rows, strict=True):
-                row.update(design_id=design_id, run_id=run_id, generation=generation)
-            _bulk_insert(conn, s.designs, pd.DataFrame(rows))
-            if values:
-                metric_rows = pd.DataFrame(values, columns=["row", "scenario", "metric", "value"])
-                metric_rows.insert(0, "design_id", np.asarray(ids)[metric_rows.pop("row")])
-                _bulk_insert(conn, s.metrics, metric_rows)
-        return [int(i) for i in ids]
+                ).scalars().all()
+            ).astype("int64")
+            rows.insert(0, "design_id", ids)
+            rows.insert(1, "run_id", run_id)
+            rows.insert(2, "generation", generation)
+            _bulk_insert(conn, s.designs, rows)
+            if len(values):
+                values.insert(0, "design_id", ids[values.pop("row").to_numpy()])
+                _bulk_insert(conn, s.metrics, values)
+        return ids.tolist()
 
-    def _design_rows(self, frame: pd.DataFrame) -> list[dict]:
+    def _design_frame(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """The validated designs columns of a batch (without design_id, run_id, generation)."""
         missing = [c for c in _REQUIRED_DESIGN_COLUMNS if c not in frame.columns]
         if missing:
             raise ValueError(
@@ -410,7 +427,7 @@ class Store:
                 f"{', '.join(_REQUIRED_DESIGN_COLUMNS)}"
             )
         frame = frame.reset_index(drop=True)
-        out = _design_keys(frame)
+        out = design_keys(frame)
         for col in _OPTIONAL_DESIGN_COLUMNS:
             out[col] = frame[col] if col in frame.columns else None
         out["model_hash"] = frame["model_hash"].astype(str)
@@ -429,33 +446,41 @@ class Store:
         if (failed & feasible.fillna(False)).any():
             raise ValueError("designs.feasible must be false for failed designs")
         out["feasible"] = feasible.where(~failed, False)
-        return _records(out)
+        out["failure_reason"] = reason.where(reason.notna(), None)
+        out["constraint_violation"] = pd.to_numeric(out["constraint_violation"]).astype("float64")
+        out["cached_from"] = pd.array(out["cached_from"], dtype="Int64")
+        return out
 
     @staticmethod
-    def _metric_rows(frame: pd.DataFrame, n_designs: int) -> list[tuple]:
+    def _metric_frame(frame: pd.DataFrame, n_designs: int) -> pd.DataFrame:
+        """Long metrics without NaN values: row, scenario, metric, value."""
         missing = [c for c in ("row", "scenario", "metric", "value") if c not in frame.columns]
         if missing:
             raise ValueError(
                 f"metrics_long lacks column(s) {missing}; needs row, scenario, metric, value"
             )
-        frame = frame[pd.to_numeric(frame["value"]).notna()]
-        row = frame["row"].astype("int64")
+        value = pd.to_numeric(frame["value"]).to_numpy("float64")
+        keep = ~np.isnan(value)
+        row = frame["row"].to_numpy()[keep].astype("int64")
         if len(row) and (row.min() < 0 or row.max() >= n_designs):
             raise ValueError(f"metrics_long.row must index designs_wide (0..{n_designs - 1})")
-        return list(
-            zip(
-                row.tolist(),
-                frame["scenario"].astype(str),
-                frame["metric"].astype(str),
-                pd.to_numeric(frame["value"]).astype("float64").tolist(),
-                strict=True,
-            )
+        return pd.DataFrame(
+            {
+                "row": row,
+                "scenario": frame["scenario"].astype(str).to_numpy()[keep],
+                "metric": frame["metric"].astype(str).to_numpy()[keep],
+                "value": value[keep],
+            }
         )
 
     def _require_run(self, conn: sa.Connection, run_id: str) -> None:
+        """Refuse rows of an unknown run (runs are never deleted, so a found one is kept)."""
+        if run_id in self._known_runs:
+            return
         found = conn.execute(sa.select(s.runs.c.run_id).where(s.runs.c.run_id == run_id)).first()
         if found is None:
             raise StoreError(f"unknown run_id {run_id!r}: call start_run first")
+        self._known_runs.add(run_id)
 
     def cached(self, model_hash: str, variables_df: pd.DataFrame) -> pd.DataFrame:
         """Earlier evaluations of the same designs under the same model, for the cache.
@@ -465,7 +490,7 @@ class Store:
         status, failure_reason and battery_mass_kg; an ok match wins over a failed one, then the
         lowest design_id.
         """
-        keys = _design_keys(variables_df)
+        keys = design_keys(variables_df)
         unique = keys.drop_duplicates()
         # Join against the candidate keys in SQL, so the cost does not grow with the database.
         wanted = sa.values(*(sa.column(c, s.designs.c[c].type) for c in DESIGN_KEYS),
@@ -491,6 +516,23 @@ class Store:
         out["design_id"] = out["design_id"].astype("Int64")
         out.index = variables_df.index
         return out
+
+    def cache_index(self, model_hash: str) -> pd.DataFrame:
+        """Every stored design key under `model_hash` with the design the cache reuses for it.
+
+        Columns ns, np, emf, rg, params_json, design_id, status; one row per key, chosen as in
+        `cached` (ok over failed, then the lowest design_id). An Evaluator reads it once and
+        then looks its batches up in memory.
+        """
+        cols = [s.designs.c[c] for c in (*DESIGN_KEYS, "design_id", "status")]
+        query = (
+            sa.select(*cols)
+            .where(s.designs.c.model_hash == model_hash)
+            .order_by(sa.case((s.designs.c.status == "ok", 0), else_=1), s.designs.c.design_id)
+        )
+        with self.db.begin() as conn:
+            found = _frame(conn.execute(query), _DESIGN_DTYPES)
+        return found.drop_duplicates(list(DESIGN_KEYS), keep="first").reset_index(drop=True)
 
     def metrics_for(self, design_ids: Iterable[int]) -> pd.DataFrame:
         """Long metrics (design_id, scenario, metric, value) of the given designs."""
@@ -598,7 +640,7 @@ class Store:
             raise ValueError(f"traces lack column(s) {missing}; need {', '.join(needed)}")
         frame = traces_df[list(needed)].copy()
         frame[list(s.TRACE_COLUMNS)] = frame[list(s.TRACE_COLUMNS)].astype("float64")
-        rows = _records(frame.assign(design_id=int(design_id)))
+        frame.insert(0, "design_id", int(design_id))
         with self.db.begin() as conn:
             scenarios = sorted(set(frame["scenario"].astype(str)))
             conn.execute(
@@ -606,8 +648,8 @@ class Store:
                     s.traces.c.design_id == int(design_id), s.traces.c.scenario.in_(scenarios)
                 )
             )
-            if rows:
-                conn.execute(s.traces.insert(), rows)
+            if len(frame):
+                _bulk_insert(conn, s.traces, frame)
 
     def traces(self, design_id: int, scenario: str | None = None) -> pd.DataFrame:
         """Stored time series of one design (optionally one scenario), in time order."""

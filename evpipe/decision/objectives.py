@@ -69,9 +69,18 @@ def check_sense(where: str, sense: str) -> float:
 
 def column(cands: pd.DataFrame, key: str, where: str) -> np.ndarray:
     """Column `key` of the candidates as floats; a one-line error if it is missing or NaN."""
+    return no_nan(numbers(cands, key, where), key, where)
+
+
+def numbers(cands: pd.DataFrame, key: str, where: str) -> np.ndarray:
+    """Column `key` as floats (NaN where not a number); a one-line error if it is missing."""
     if key not in cands.columns:
         raise DecisionError(f"{where}: unknown key {key!r}; available: {', '.join(cands.columns)}")
-    values = pd.to_numeric(cands[key], errors="coerce").to_numpy(dtype=float)
+    return pd.to_numeric(cands[key], errors="coerce").to_numpy(dtype=float)
+
+
+def no_nan(values: np.ndarray, key: str, where: str) -> np.ndarray:
+    """`values` unchanged; a one-line error if any is NaN."""
     if np.isnan(values).any():
         raise DecisionError(f"{where}: {key!r} has NaN values; drop failed designs first")
     return values

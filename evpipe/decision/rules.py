@@ -20,7 +20,9 @@ from evpipe.decision.objectives import (
     check_sense,
     column,
     minimised,
+    no_nan,
     normalised,
+    numbers,
     ranked,
 )
 
@@ -113,17 +115,31 @@ def _level(entry: Mapping, objectives: Sequence[Objective]) -> tuple[str, float,
     return key, check_sense(f"lexicographic.order {key}", sense), abs_tol, rel_tol
 
 
-def _lexi_pick(cands: pd.DataFrame, objectives, levels) -> int:
-    """design_id chosen by one pass: keep designs within tolerance of the best at each level."""
-    keep = cands
+def _lexi_pick(alive: np.ndarray, ids: np.ndarray, objectives, levels, values) -> int:
+    """Position of the design one pass picks among the `alive` positions: keep the designs
+    within tolerance of the best at each level, then take the best on the levels in order."""
+    keep = alive
     for key, sign, abs_tol, rel_tol in levels:
-        v = sign * column(keep, key, f"lexicographic.order {key}")
+        v = sign * values(key, f"lexicographic.order {key}", keep)
         best = v.min()
         keep = keep[v <= best + max(abs_tol, rel_tol * abs(best))]
-    f = minimised(keep, objectives)
-    primary = np.column_stack([s * column(keep, k, k) for k, s, _, _ in levels])
-    order = np.lexsort([keep["design_id"].to_numpy(), *f.T[::-1], *primary.T[::-1]])
-    return keep["design_id"].to_numpy()[order[0]]
+    f = np.column_stack([o.sign * values(o.key, "objective", keep) for o in objectives])
+    primary = np.column_stack([s * values(k, k, keep) for k, s, _, _ in levels])
+    order = np.lexsort([ids[keep], *f.T[::-1], *primary.T[::-1]])
+    return keep[order[0]]
+
+
+def _column_values(cands: pd.DataFrame):
+    """values(key, where, rows): column `key` at positions `rows`, checked like `column` (each
+    column is converted once, so a rule's many passes stay cheap)."""
+    converted: dict[str, np.ndarray] = {}
+
+    def values(key: str, where: str, rows: np.ndarray) -> np.ndarray:
+        if key not in converted:
+            converted[key] = numbers(cands, key, where)
+        return no_nan(converted[key][rows], key, where)
+
+    return values
 
 
 def lexicographic(cands: pd.DataFrame, objectives: Sequence[Objective], order: Sequence[Mapping]):
@@ -136,10 +152,11 @@ def lexicographic(cands: pd.DataFrame, objectives: Sequence[Objective], order: S
     levels = [_level(e, objectives) for e in order]
     if cands.empty:
         raise NoCandidates("no candidate designs")
-    left, picks = cands, []
-    while not left.empty:
-        picks.append(_lexi_pick(left, objectives, levels))
-        left = left[left["design_id"] != picks[-1]]
+    ids, values = cands["design_id"].to_numpy(), _column_values(cands)
+    alive, picks = np.arange(len(cands)), []
+    while len(alive):
+        picks.append(ids[_lexi_pick(alive, ids, objectives, levels, values)])
+        alive = alive[ids[alive] != picks[-1]]
     by_id = cands.set_index("design_id")[levels[0][0]]
     return pd.DataFrame({"design_id": picks, "score": by_id.loc[picks].to_numpy(dtype=float)})
 

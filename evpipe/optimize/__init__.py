@@ -124,12 +124,13 @@ def _load_state(cfg: DictConfig, run_id: str, fingerprint: str) -> StudyState:
 def _stored_generations(store, run_id: str) -> dict[str, set[int]]:
     """Generations of the run that already have designs / statistics in the database."""
     params = {"run_id": run_id}
-    designs = store.read_sql(
-        "SELECT DISTINCT generation FROM designs WHERE run_id = :run_id", params
-    )
-    stats = store.read_sql(
-        "SELECT DISTINCT generation FROM generations WHERE run_id = :run_id", params
-    )
+    with store.session():
+        designs = store.read_sql(
+            "SELECT DISTINCT generation FROM designs WHERE run_id = :run_id", params
+        )
+        stats = store.read_sql(
+            "SELECT DISTINCT generation FROM generations WHERE run_id = :run_id", params
+        )
     return {
         "designs": {int(g) for g in designs["generation"].dropna()},
         "stats": {int(g) for g in stats["generation"].dropna()},
@@ -139,7 +140,7 @@ def _stored_generations(store, run_id: str) -> dict[str, set[int]]:
 def _batch(evaluator: Evaluator, stored: set[int], done: int):
     """Evaluate a generation, or read it back when an interrupted attempt already stored it."""
 
-    def batch(X, generation):
+    def batch(X, generation, after_store=None):
         if generation in stored and generation > done:
             wide = evaluator.stored(generation)
             expected = evaluator.designs(X)
@@ -152,8 +153,10 @@ def _batch(evaluator: Evaluator, stored: set[int], done: int):
             log.info(
                 "generation %d read back from the database (stored before the stop)", generation
             )
+            if after_store is not None:
+                after_store(wide)
             return wide
-        return evaluator(X, generation)
+        return evaluator(X, generation, after_store)
 
     return batch
 

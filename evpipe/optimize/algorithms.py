@@ -30,8 +30,9 @@ from evpipe.components.base import ConfigError
 from evpipe.problem import Problem
 
 MAX_GRID_POINTS = 1_000_000
-# batch(X, generation) -> wide results, one row per row of X
-Batch = Callable[[pd.DataFrame, int], pd.DataFrame]
+# batch(X, generation, after_store) -> wide results, one row per row of X; after_store(wide)
+# runs once the batch is stored (see Evaluator.__call__)
+Batch = Callable[[pd.DataFrame, int, Callable | None], pd.DataFrame]
 
 
 class EVProblem(PymooProblem):
@@ -54,8 +55,8 @@ class EVProblem(PymooProblem):
         self.batch: Batch | None = None
         self.last: pd.DataFrame | None = None
 
-    def _evaluate(self, X, out, *args, generation=None, **kwargs):
-        wide = self.batch(pd.DataFrame(X, columns=self.study.names), generation)
+    def _evaluate(self, X, out, *args, generation=None, after_store=None, **kwargs):
+        wide = self.batch(pd.DataFrame(X, columns=self.study.names), generation, after_store)
         out["F"] = self.study.objectives(wide)
         out["G"] = self.study.constraints(wide)
         self.last = wide

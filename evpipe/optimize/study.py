@@ -1,10 +1,10 @@
 """The generation loop of a study: batched evaluation, archive, hypervolume, checkpoint.
 
 One generation: ask the algorithm, evaluate the population in one batch (stored in one
-transaction), tell the algorithm, update the archive of non-dominated feasible designs, store the
-generation's statistics, then checkpoint. The checkpoint (dill) holds the whole `StudyState`,
-including the algorithm and its random generator, so a resumed study continues exactly where the
-interrupted one stopped.
+transaction), update the archive of non-dominated feasible designs and store the generation's
+statistics (in the batch's database session), tell the algorithm, then checkpoint. The
+checkpoint (dill) holds the whole `StudyState`, including the algorithm and its random generator,
+so a resumed study continues exactly where the interrupted one stopped.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import pickle
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import dill
@@ -135,21 +136,14 @@ def run_generations(
             if pop is None:
                 break
             generation = int(algorithm.n_iter)
-            algorithm.evaluator.eval(algorithm.problem, pop, generation=generation)
+            record = partial(_record, state, problem, generation, store, run_id,
+                             generation not in stored_generations)
+            algorithm.evaluator.eval(algorithm.problem, pop, generation=generation,
+                                     after_store=record)
             wide = algorithm.problem.last
             algorithm.tell(infills=pop)
             _log_shortfall(algorithm, generation, len(wide))
-            _record(state, wide, problem, generation)
             n_feasible = int(wide["feasible"].sum())
-            if generation not in stored_generations:
-                store.write_generation(
-                    run_id,
-                    generation,
-                    len(wide),
-                    int((~wide["cached"]).sum()),
-                    n_feasible,
-                    state.hypervolume[-1],
-                )
             save_checkpoint(state, checkpoint)
             hv = state.hypervolume[-1]
             bar.set_postfix(
@@ -175,9 +169,17 @@ def _log_shortfall(algorithm: Algorithm, generation: int, n: int) -> None:
         )
 
 
-def _record(state: StudyState, wide: pd.DataFrame, problem: Problem, generation: int) -> None:
+def _record(state: StudyState, problem: Problem, generation: int, store, run_id: str,
+            write: bool, wide: pd.DataFrame) -> None:
+    """Account a stored generation: archive, hypervolume and (when `write`) its generations row.
+
+    Runs right after the batch is stored, in the same database session.
+    """
     state.generation = generation
     state.n_evals += len(wide)
     state.archive = update_archive(state.archive, wide, problem)
     fix_normalisation(state, wide, problem)
     state.hypervolume.append(hypervolume(state, problem))
+    if write:
+        store.write_generation(run_id, generation, len(wide), int((~wide["cached"]).sum()),
+                               int(wide["feasible"].sum()), state.hypervolume[-1])

@@ -27,10 +27,19 @@ matplotlib.rcParams["svg.hashsalt"] = "evpipe"  # stable SVG ids: same data, sam
 STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "axes.titlesize": 10}
 
 
-def new_figure(width_in: float, height_in: float) -> Figure:
-    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+def new_figure(width_in: float, height_in: float, layout: str | None = "constrained") -> Figure:
+    fig = Figure(figsize=(width_in, height_in), layout=layout)
     FigureCanvasAgg(fig)
     return fig
+
+
+def fixed_margins(fig: Figure, left_in: float, right_in: float, top_in: float,
+                  bottom_in: float, wspace: float, hspace: float) -> None:
+    """Place a figure's subplots with margins in inches (instead of a layout engine)."""
+    width_in, height_in = fig.get_size_inches()
+    fig.subplots_adjust(left=left_in / width_in, right=1 - right_in / width_in,
+                        top=1 - top_in / height_in, bottom=bottom_in / height_in,
+                        wspace=wspace, hspace=hspace)
 
 
 def save(fig: Figure, out_dir: Path, name: str) -> list[str]:
@@ -64,11 +73,11 @@ def _pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
     return picks[["rule", "design_id"]].merge(wide, on="design_id", how="inner")
 
 
-def _scatter(ax, wide, picks, colours, x: str, y: str, annotate: bool) -> None:
-    """One objective pair: design classes, then each rule's pick as a ring in its colour."""
-    for name, rows in _classes(wide).items():
+def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> None:
+    """One objective pair: design classes (`_classes`), then each rule's pick (`_pick_points`)
+    as a ring in its colour."""
+    for name, rows in classes.items():
         ax.scatter(rows[x], rows[y], label=name, rasterized=len(rows) > 500, **_CLASS_STYLE[name])
-    points = _pick_points(wide, picks)
     groups = list(points.groupby("rule", sort=False))
     for i, (rule, rows) in enumerate(groups):  # concentric rings: every rule stays visible
         ax.scatter(rows[x], rows[y], s=40 + 30 * (len(groups) - i), facecolors="none",
@@ -84,6 +93,7 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
     """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed."""
     m = len(keys)
     size = max(2.6 * m, 5.0)
+    classes, points = _classes(wide), _pick_points(wide, picks)
     with matplotlib.rc_context(STYLE):
         fig = new_figure(size, size)
         axes = np.atleast_2d(fig.subplots(m, m, squeeze=False))
@@ -91,12 +101,12 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
             for j, x in enumerate(keys):
                 ax = axes[i, j]
                 if i == j:
-                    ax.hist(_classes(wide)["Pareto front"][x].dropna(), bins=12,
+                    ax.hist(classes["Pareto front"][x].dropna(), bins=12,
                             color=PARETO_COLOUR, alpha=0.8)
                     ax.set_ylabel("Pareto designs" if j == 0 else "")
                     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
                 else:
-                    _scatter(ax, wide, picks, colours, x, y, annotate=False)
+                    _scatter(ax, classes, points, colours, x, y, annotate=False)
                     ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
         handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
@@ -115,10 +125,11 @@ def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
 def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
     """The 2-D fronts in objective pairs, each pick labelled with its rule name."""
     pairs = paper_pairs(keys)
+    classes, points = _classes(wide), _pick_points(wide, picks)
     with matplotlib.rc_context(STYLE):
         fig = new_figure(5.2 * len(pairs), 4.6)
         for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
-            _scatter(ax, wide, picks, colours, x, y, annotate=True)
+            _scatter(ax, classes, points, colours, x, y, annotate=True)
             ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = fig.axes[0].get_legend_handles_labels()
         fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 5))
@@ -185,10 +196,15 @@ TRACE_LABELS = ("speed (km/h)", "state of charge (–)", "motor torque (N·m)", 
 
 
 def traces(trace: pd.DataFrame, title: str) -> Figure:
-    """Per scenario (column): reference and actual speed, SoC, motor torque, battery power."""
+    """Per scenario (column): reference and actual speed, SoC, motor torque, battery power.
+
+    Its labels are fixed, so fixed margins replace the constrained layout, which took about
+    half of the figure's time.
+    """
     scenarios = list(dict.fromkeys(trace["scenario"]))
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(max(4.0 * len(scenarios), 6.0), 8.5)
+        fig = new_figure(max(4.0 * len(scenarios), 6.0), 8.5, layout=None)
+        fixed_margins(fig, 0.75, 0.15, 0.6, 0.5, wspace=0.22, hspace=0.12)
         axes = fig.subplots(len(TRACE_ROWS), len(scenarios), squeeze=False, sharex="col")
         for j, scen in enumerate(scenarios):
             rows = trace[trace["scenario"] == scen]

@@ -20,8 +20,9 @@ def select_and_trace(cfg: DictConfig, store, run_id: str) -> pd.DataFrame:
     design with traces and store them. Returns `select`'s frame (rules without a candidate
     have design_id NA and the reason in `message`)."""
     objectives = objectives_of(cfg)
-    wide, variables = load_wide(store, run_id)
-    wide, _ = mark_front(store, run_id, wide, objectives)
+    with store.session():
+        wide, variables = load_wide(store, run_id)
+        wide, _ = mark_front(store, run_id, wide, objectives)
     picks = select(cfg, wide[wide["front"]], objectives)
     chosen = picks.dropna(subset=["design_id"])
     if chosen.empty:
@@ -30,13 +31,14 @@ def select_and_trace(cfg: DictConfig, store, run_id: str) -> pd.DataFrame:
     ids = sorted({int(i) for i in chosen["design_id"]})
     X = wide.set_index("design_id").loc[ids, variables].reset_index(drop=True)
     res = evpipe.simulate(cfg, X, traces=True)
-    for row, design_id in enumerate(ids):
-        status = res.designs.loc[row, "status"]
-        if status != "ok":
-            log.warning("design %d failed when traced: %s", design_id,
-                        res.designs.loc[row, "failure_reason"])
-        trace = res.traces[res.traces["row"] == row].drop(columns="row")
-        store.write_traces(design_id, trace)
+    with store.session():
+        for row, design_id in enumerate(ids):
+            status = res.designs.loc[row, "status"]
+            if status != "ok":
+                log.warning("design %d failed when traced: %s", design_id,
+                            res.designs.loc[row, "failure_reason"])
+            trace = res.traces[res.traces["row"] == row].drop(columns="row")
+            store.write_traces(design_id, trace)
     log.info("selected %d design(s) by %d rule(s); traces stored", len(ids),
              chosen["rule"].nunique())
     return picks

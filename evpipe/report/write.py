@@ -13,6 +13,7 @@ from evpipe.report import figures, sql
 from evpipe.report.data import RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
+from evpipe.report.render import Job, draw_all, helper_process
 
 log = logging.getLogger(__name__)
 OUTPUTS = ("index.html", "report.md", "*.png", "*.svg")
@@ -72,43 +73,43 @@ def _unpicked(data: RunData) -> list[str]:
     return [messages.get(r) or f"decision rule {r!r}: no selection stored" for r in missing]
 
 
-def _figures(data: RunData, out: Path) -> dict[str, FigureRef]:
-    """Draw and save every figure the data allows; return references by name."""
+def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
+    """References by name to every figure the data allows, and the jobs that draw them."""
     picks, colours = _picks(data)
     keys = [o.key for o in data.objectives]
-    refs = {}
+    refs, jobs = {}, []
 
-    def add(name: str, fig, caption: str) -> None:
-        figures.save(fig, out, name)
+    def add(name: str, make, args: tuple, caption: str) -> None:
+        jobs.append((name, make, args))
         refs[name] = FigureRef(name, caption)
 
     if (data.wide["status"] == "ok").any() and len(keys) > 1:
-        add("front_matrix", figures.scatter_matrix(data.wide, keys, picks, colours),
+        add("front_matrix", figures.scatter_matrix, (data.wide, keys, picks, colours),
             "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule")
-        add("fronts_2d", figures.fronts_2d(data.wide, keys, picks, colours),
+        add("fronts_2d", figures.fronts_2d, (data.wide, keys, picks, colours),
             "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks labelled")
     if not data.front.empty:
         columns = list(dict.fromkeys([*data.variables, *keys]))
-        add("parallel", figures.parallel(data.front.reset_index(drop=True), columns, picks,
-                                         colours),
+        add("parallel", figures.parallel,
+            (data.front.reset_index(drop=True), columns, picks, colours),
             "Parallel coordinates of variables and objectives over the Pareto set")
     if not data.generations.empty:
-        add("convergence", figures.convergence(data.generations),
+        add("convergence", figures.convergence, (data.generations,),
             "Convergence: hypervolume and feasible share per generation")
-    return refs
+    return refs, jobs
 
 
-def _trace_figures(data: RunData, out: Path) -> list[FigureRef]:
-    """One time-series figure per selected design with stored traces."""
-    refs = []
+def _trace_figures(data: RunData) -> tuple[list[FigureRef], list[Job]]:
+    """One time-series figure per selected design with stored traces: references and jobs."""
+    refs, jobs = [], []
     for design_id, trace in data.traces.items():
         names = ", ".join(_labels(data.selections[data.selections["design_id"] == design_id]))
         row = data.wide.set_index("design_id").loc[design_id]
         vector = ", ".join(f"{v}={row[v]:.4g}" for v in data.variables)
         name = f"trace_{design_id}"
-        figures.save(figures.traces(trace, f"design {design_id} ({names}): {vector}"), out, name)
+        jobs.append((name, figures.traces, (trace, f"design {design_id} ({names}): {vector}")))
         refs.append(FigureRef(name, f"Time series of design {design_id}, picked by {names}"))
-    return refs
+    return refs, jobs
 
 
 def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list) -> list:
@@ -142,14 +143,19 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
 def write_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
     """Write reports/<experiment>/<run_id>/ (index.html, report.md, figures as PNG and SVG)
     from the database alone; returns the path of index.html."""
-    data = load(store, run_id)
-    out = report_dir(out_root, data.run["experiment"], run_id)
-    out.mkdir(parents=True, exist_ok=True)
-    for pattern in OUTPUTS:
-        for old in out.glob(pattern):
-            old.unlink()
-    tabs = tables(store, data)
-    blocks = _blocks(data, tabs, _figures(data, out), _trace_figures(data, out))
+    with helper_process() as helper:  # it starts up while the database is read
+        with store.session():  # every read in one open of the database
+            data = load(store, run_id)
+            tabs = tables(store, data)
+        out = report_dir(out_root, data.run["experiment"], run_id)
+        out.mkdir(parents=True, exist_ok=True)
+        for pattern in OUTPUTS:
+            for old in out.glob(pattern):
+                old.unlink()
+        figs, jobs = _figures(data)
+        trace_figs, trace_jobs = _trace_figures(data)
+        draw_all(out, jobs, trace_jobs, helper)  # the trace figures in the helper meanwhile
+    blocks = _blocks(data, tabs, figs, trace_figs)
     title = f"evpipe report {data.run['experiment']} {run_id}"
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
     (out / "index.html").write_text(html(title, blocks), encoding="utf-8")

@@ -1,0 +1,126 @@
+"""Draw and save a report's figures, some of them in a helper process at the same time.
+
+matplotlib draws in Python on one core and the figures of a report are independent, so on a
+machine with a second core a helper process draws part of them meanwhile (a report's trace
+figures take about as long as its front figures). The helper is a fresh interpreter
+(`python -m evpipe.report.render`), started before the report reads the database so that its
+imports overlap with that; it then reads the path of a pickle of its jobs on stdin. It inherits no
+thread of the study and no open database, and it does not re-run the caller's script. Whatever
+the helper did not draw (no second core, it could not start, it failed) is drawn here, so the
+files are the same either way.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from evpipe.report.figures import save
+
+log = logging.getLogger(__name__)
+
+# (file stem, function drawing the figure, its arguments)
+Job = tuple[str, Callable[..., Figure], tuple]
+
+
+@dataclass
+class Helper:
+    """A started helper process and the folder its jobs and messages go through."""
+
+    process: subprocess.Popen
+    tmp: Path
+
+
+def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple) -> None:
+    """Draw one figure and write it as PNG and SVG."""
+    save(make(*args), out_dir, name)
+
+
+@contextmanager
+def helper_process() -> Iterator[Helper | None]:
+    """Start the helper (None on a single core or when it cannot start); stop it on exit."""
+    with tempfile.TemporaryDirectory(prefix="evpipe-figures-") as tmp:
+        helper = _start(Path(tmp))
+        try:
+            yield helper
+        finally:
+            if helper is not None and helper.process.poll() is None:
+                helper.process.kill()  # this process failed, or never handed jobs over
+                helper.process.wait()
+
+
+def draw_all(out_dir: Path, jobs: Sequence[Job], helper_jobs: Sequence[Job],
+             helper: Helper | None) -> None:
+    """Draw `jobs` here and `helper_jobs` in the helper meanwhile (here when it fails)."""
+    handed = helper is not None and bool(helper_jobs) and _hand(helper, out_dir, helper_jobs)
+    for job in jobs:
+        draw(out_dir, *job)
+    if not (handed and _finished(helper)):
+        for job in helper_jobs:
+            draw(out_dir, *job)
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def _start(tmp: Path) -> Helper | None:
+    if _cores() < 2 or not sys.executable:
+        return None
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    try:
+        with open(tmp / "stderr", "wb") as stderr:
+            process = subprocess.Popen(
+                [sys.executable, "-m", __name__], stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL, stderr=stderr, env=env,
+            )
+    except OSError as exc:
+        log.info("no figure helper (%s); drawing every figure here", exc)
+        return None
+    return Helper(process, tmp)
+
+
+def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job]) -> bool:
+    """Give the helper its jobs; False when it is already gone."""
+    path = helper.tmp / "jobs.pkl"
+    path.write_bytes(pickle.dumps((str(out_dir), list(jobs)), protocol=pickle.HIGHEST_PROTOCOL))
+    try:
+        helper.process.stdin.write(f"{path}\n".encode())
+        helper.process.stdin.close()
+    except OSError:
+        return False
+    return True
+
+
+def _finished(helper: Helper) -> bool:
+    """Wait for the helper; False (and the reason logged) when it did not draw everything."""
+    if helper.process.wait() == 0:
+        return True
+    lines = (helper.tmp / "stderr").read_text(errors="replace").strip().splitlines()
+    log.info("figure helper failed (%s); drawing its figures here",
+             lines[-1] if lines else f"exit status {helper.process.returncode}")
+    return False
+
+
+def main() -> None:
+    """The helper: wait for the path of a jobs pickle on stdin, then draw them."""
+    path = sys.stdin.readline().strip()
+    if not path:
+        return
+    out_dir, jobs = pickle.loads(Path(path).read_bytes())
+    for job in jobs:
+        draw(Path(out_dir), *job)
+
+
+if __name__ == "__main__":
+    main()
