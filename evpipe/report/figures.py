@@ -90,12 +90,16 @@ def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> No
 
 
 def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed."""
+    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed.
+
+    The front figures have fixed labels too, so they use fixed margins like `traces`.
+    """
     m = len(keys)
     size = max(2.6 * m, 5.0)
     classes, points = _classes(wide), _pick_points(wide, picks)
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(size, size)
+        fig = new_figure(size, size, layout=None)
+        fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.3, hspace=0.3)
         axes = np.atleast_2d(fig.subplots(m, m, squeeze=False))
         for i, y in enumerate(keys):
             for j, x in enumerate(keys):
@@ -110,7 +114,7 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
                     ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
         handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 5))
+        fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
     return fig
 
 
@@ -127,12 +131,13 @@ def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
     pairs = paper_pairs(keys)
     classes, points = _classes(wide), _pick_points(wide, picks)
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(5.2 * len(pairs), 4.6)
+        fig = new_figure(5.2 * len(pairs), 4.6, layout=None)
+        fixed_margins(fig, 0.75, 0.2, 0.6, 0.55, wspace=0.25, hspace=0.0)
         for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
             _scatter(ax, classes, points, colours, x, y, annotate=True)
             ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = fig.axes[0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="outside upper center", ncols=min(len(names), 5))
+        fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
     return fig
 
 
@@ -171,7 +176,8 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
 def convergence(generations: pd.DataFrame) -> Figure:
     """Hypervolume and feasible share per generation."""
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(7.0, 5.0)
+        fig = new_figure(7.0, 5.0, layout=None)
+        fixed_margins(fig, 0.8, 0.2, 0.35, 0.55, wspace=0.0, hspace=0.35)
         top, bottom = fig.subplots(2, 1, sharex=True)
         top.plot(generations["generation"], generations["hypervolume"], marker="o", ms=3,
                  color=PARETO_COLOUR)

@@ -139,12 +139,10 @@ def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) 
         "vmax_kmh": o["v_terminal_mps"] * 3.6,
         "t_0_100_s": o["t_100kmh_s"],
     }
-    n = out.shape[0]
-    return pd.concat(
-        [pd.DataFrame({"row": np.arange(n), "scenario": scen.name, "metric": m,
-                       "value": values[m]}) for m in scen.metrics],
-        ignore_index=True,
-    )
+    n, names = out.shape[0], list(scen.metrics)
+    return pd.DataFrame({"row": np.tile(np.arange(n), len(names)), "scenario": scen.name,
+                         "metric": np.repeat(names, n),
+                         "value": np.concatenate([values[m] for m in names])})
 
 
 def _energy(scen: scenario_spec.Scenario, out: np.ndarray) -> pd.DataFrame:
