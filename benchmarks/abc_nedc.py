@@ -16,7 +16,7 @@ from hydra import compose, initialize_config_dir
 from tabulate import tabulate
 
 import evpipe
-from evpipe.sim import abc, kernel, params
+from evpipe.sim import abc, params
 
 DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
 CONF = Path(__file__).resolve().parent.parent / "conf"
@@ -49,9 +49,8 @@ def main(conf_dir: Path = CONF) -> dict:
         rows.append([motor, first, run, nedc["energy_wh_per_km"], nedc["soc_drop"]])
         result[f"{motor}_first_s"] = round(first, 3)
         result[f"{motor}_run_s"] = round(run, 3)
-    matrix = params.param_matrix(params.build_model(cfg), designs)
-    order = [kernel.PARAMS.index(name) for name in abc.ABC_PARAMS]
-    nsub = int(abc.substeps(matrix[:, order], cfg.sim.dt_s)[0])
+    matrix = params.param_matrix(params.build_model(cfg), designs)  # the kernel's PARAMS layout
+    nsub = int(abc.substeps(matrix, cfg.sim.dt_s)[0])
     result.update(substeps_per_dt=nsub, substep_us=round(cfg.sim.dt_s / nsub * 1e6, 2),
                   scenario="nedc")
     print(tabulate(rows, headers=["motor", "first call s", "run s", "NEDC Wh/km", "NEDC SoC drop"],
