@@ -6,7 +6,8 @@ it (several designs per SIMD instruction). All per-design numbers of a group liv
 buffer `S`, variable X of lane l at `S[X + l]` (X a multiple of W): one array with constant
 offsets is what lets LLVM prove the lanes independent. Constants the step would divide by are
 stored as reciprocals. What cannot vectorise runs in short scalar loops, only when needed:
-moving a design to its next OCV table segment and recording traces.
+moving a design to its next OCV table segment, advancing a settled design in closed form (fast
+path) and recording traces.
 
 Each step: the PID demand, the motor envelope at the present speed, the torque and force split,
 the speed update, then the electrical side at the step's mean speed, so that every energy flow
@@ -326,8 +327,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
                 voc = S[LNS + l] * (seg_slope * (soc_mid - seg_pt) + seg_ocv)
                 current = current_for_power_a(pc, p_term, voc)
         h = steps * dt
-        # Commit (or keep the state of a lane that is out or fails now). Every store is
-        # unconditional: masked stores would stall the next step's loads.
+        # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
+        # store is unconditional, a select of the new or the kept value.
         defer = settled_tail and not chunks  # left to the caller's closed-form pass
         ok = live and math.isfinite(current) and not defer
         g = h if ok else 0.0  # the step's weight in the accounts
