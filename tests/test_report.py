@@ -212,3 +212,20 @@ def test_labels_and_formats():
 def test_non_dominated():
     f = np.array([[1, 3], [2, 2], [3, 1], [2, 3], [3, 3], [1, 3]], dtype=float)
     assert non_dominated(f).tolist() == [True, True, True, False, False, True]
+
+
+def test_figures_are_split_between_the_processes_by_drawing_time():
+    """Every figure is drawn exactly once, and neither process gets much more than half."""
+    from evpipe.report import figures
+
+    jobs = [("front_matrix", figures.scatter_matrix, ()), ("fronts_2d", figures.fronts_2d, ()),
+            ("parallel", figures.parallel, ()), ("convergence", figures.convergence, ())]
+    jobs += [(f"trace_{i}", figures.traces, ()) for i in range(5)]
+    here, there = render.split(jobs)
+    assert sorted(j[0] for j in here + there) == sorted(j[0] for j in jobs)
+
+    def cost(side):
+        return sum(render.DRAW_COST[j[1].__name__] for j in side)
+
+    largest = max(render.DRAW_COST.values())
+    assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest

@@ -13,7 +13,7 @@ from evpipe.report import figures, sql
 from evpipe.report.data import RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
-from evpipe.report.render import Job, draw_all, helper_process
+from evpipe.report.render import Job, draw_all, helper_process, split
 
 log = logging.getLogger(__name__)
 OUTPUTS = ("index.html", "report.md", "*.png", "*.svg")
@@ -154,7 +154,7 @@ def write_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
                 old.unlink()
         figs, jobs = _figures(data)
         trace_figs, trace_jobs = _trace_figures(data)
-        draw_all(out, jobs, trace_jobs, helper)  # the trace figures in the helper meanwhile
+        draw_all(out, *split(jobs + trace_jobs), helper)  # about half in the helper meanwhile
     blocks = _blocks(data, tabs, figs, trace_figs)
     title = f"evpipe report {data.run['experiment']} {run_id}"
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
