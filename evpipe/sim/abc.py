@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 
 from evpipe.components.base import ConfigError
-from evpipe.components.battery import charge_limit_a, current_for_power_a, discharge_limit_a
+from evpipe.components.battery import current_for_power_a
 from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import MOTOR_KINDS, drive_torque_max_nm, regen_torque_max_nm
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
@@ -98,6 +98,8 @@ from evpipe.sim.kernel import (
     V_REGEN,
     WMAX,
     G,
+    charge_power_max_w,
+    drive_power_max_w,
     motor_of,
     pack_of,
     state_failure,
@@ -149,10 +151,8 @@ def _phase_sines(theta):
 def _battery_limits_w(p, voc):
     """Largest motor-side drive and charge powers the battery allows at OCV voc [W]."""
     pc = pack_of(p)
-    i_dis = discharge_limit_a(pc, voc)
-    i_chg = charge_limit_a(pc, voc)
-    return (p[ETA_INV] * (voc - i_dis * pc.r_pack) * i_dis,
-            (voc + i_chg * pc.r_pack) * i_chg / p[ETA_INV])
+    return (drive_power_max_w(pc, p[ETA_INV], voc),
+            charge_power_max_w(pc, 1.0 / p[ETA_INV], voc))
 
 
 @njit(cache=True)

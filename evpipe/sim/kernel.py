@@ -112,18 +112,29 @@ def pack_of(p):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def drive_power_max_w(pc, eta_inv, voc):
+    """Largest motor-side power the pack delivers through the inverter at OCV voc [W]."""
+    i_dis = discharge_limit_a(pc, voc)
+    return eta_inv * (voc - i_dis * pc.r_pack) * i_dis
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def charge_power_max_w(pc, inv_eta_inv, voc):
+    """Largest motor-side power the pack accepts through the inverter at OCV voc [W]."""
+    i_chg = charge_limit_a(pc, voc)
+    return (voc + i_chg * pc.r_pack) * i_chg * inv_eta_inv
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def drive_nm(m, pc, eta_inv, mod_max, wm, voc):
     """Drive torque envelope [N.m]: the motor's limits fed by the pack through the inverter."""
-    i_dis = discharge_limit_a(pc, voc)
-    p_elec_max = eta_inv * (voc - i_dis * pc.r_pack) * i_dis
-    return drive_torque_max_nm(m, wm, mod_max * voc * 0.5, p_elec_max)
+    return drive_torque_max_nm(m, wm, mod_max * voc * 0.5, drive_power_max_w(pc, eta_inv, voc))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def regen_nm(m, pc, inv_eta_inv, wm, voc):
     """Regen torque envelope [N.m, magnitude]: what the pack accepts, through the inverter."""
-    i_chg = charge_limit_a(pc, voc)
-    return regen_torque_max_nm(m, wm, (voc + i_chg * pc.r_pack) * i_chg * inv_eta_inv)
+    return regen_torque_max_nm(m, wm, charge_power_max_w(pc, inv_eta_inv, voc))
 
 
 @njit(cache=True, error_model="numpy")
