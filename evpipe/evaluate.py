@@ -169,7 +169,7 @@ class Evaluator:
         """Rows of X with their results, fixed aliases, feasibility and cache origin."""
         wide = pd.concat([X, results.reset_index(drop=True)], axis=1).assign(**self.fixed)
         wide["constraint_violation"] = self.problem.violation(wide)
-        wide["feasible"] = wide["constraint_violation"].to_numpy() <= 0.0  # Problem.feasible
+        wide["feasible"] = self.problem.satisfied(wide["constraint_violation"])
         wide["cached_from"] = cached_from.reset_index(drop=True)
         return wide
 

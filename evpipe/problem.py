@@ -134,7 +134,12 @@ class Problem:
 
     def feasible(self, wide: pd.DataFrame) -> np.ndarray:
         """True where the design satisfies every constraint."""
-        return self.violation(wide) <= 0.0
+        return self.satisfied(self.violation(wide))
+
+    @staticmethod
+    def satisfied(violation) -> np.ndarray:
+        """Feasibility from `violation` (for callers that already computed it)."""
+        return np.asarray(violation) <= 0.0
 
 
 def _valid(wide: pd.DataFrame, values: pd.DataFrame) -> np.ndarray:
