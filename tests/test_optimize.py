@@ -337,7 +337,7 @@ def test_resume_after_interrupt_gives_the_same_pareto_set(tmp_path, simulated, r
 
 
 def test_resume_after_stop_between_store_and_checkpoint(tmp_path, monkeypatch, reference):
-    cfg = _cfg(tmp_path, *SMALL)
+    cfg = _cfg(tmp_path, *SMALL, "optimizer.checkpoint_every=1")
     store = Store(cfg.db.url)
     real = study_module.save_checkpoint
 
@@ -356,6 +356,38 @@ def test_resume_after_stop_between_store_and_checkpoint(tmp_path, monkeypatch, r
     assert designs.groupby("generation").size().to_dict() == {g: 12 for g in range(1, 6)}
     gens = store.read_sql("SELECT generation FROM generations WHERE run_id = :r", {"r": run_id})
     assert sorted(gens["generation"]) == [1, 2, 3, 4, 5]
+    pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
+
+
+def test_checkpoints_at_the_start_and_every_checkpoint_every_generations(tmp_path, monkeypatch):
+    saved = []
+    real = study_module.save_checkpoint
+
+    def recording(state, path):
+        saved.append(state.generation)
+        real(state, path)
+
+    monkeypatch.setattr(study_module, "save_checkpoint", recording)
+    cfg = _cfg(tmp_path, *SMALL, "optimizer.checkpoint_every=2")
+    main(cfg, Store(cfg.db.url))
+    assert saved == [0, 2, 4]
+
+
+def test_resume_replays_the_generations_after_the_checkpoint(tmp_path, simulated, reference,
+                                                             caplog):
+    cfg = _cfg(tmp_path, *SMALL, "optimizer.checkpoint_every=2")
+    store = Store(cfg.db.url)
+    with pytest.raises(Stop):
+        main(cfg, store, callback=_stop_at(3))  # the last checkpoint is that of generation 2
+    run_id = store.latest_run()
+    simulated["rows"] = 0
+    with caplog.at_level(logging.INFO, logger="evpipe.optimize"):
+        main(_cfg(tmp_path, *SMALL, "resume=latest", "optimizer.checkpoint_every=1"), store)
+    assert "generation 3 read back from the database" in caplog.text
+    assert simulated["rows"] <= 2 * 12  # only generations 4-5 are simulated
+    gens = store.read_sql("SELECT generation FROM generations WHERE run_id = :r", {"r": run_id})
+    assert sorted(gens["generation"]) == [1, 2, 3, 4, 5]
+    pd.testing.assert_frame_equal(_rows(store, run_id), reference[0])
     pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
 
 
@@ -424,6 +456,7 @@ def test_reference_direction_algorithms_run_a_study(tmp_path, optimizer):
     ("override", "message"),
     [
         ("optimizer.n_gen=0", "optimizer.n_gen: must be a whole number >= 1"),
+        ("optimizer.checkpoint_every=0", "optimizer.checkpoint_every: must be a whole number"),
         ("optimizer.kind=moead", "optimizer.kind: unknown 'moead'"),
         ("evaluator.kind=cluster", "evaluator.kind: unknown 'cluster'"),
     ],

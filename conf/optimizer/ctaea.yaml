@@ -8,3 +8,4 @@ seed: ${seed}
 crossover: {prob: 1.0, eta: 30, n_offsprings: 1}
 mutation: {prob: 1.0, eta: 20}
 checkpoint_dir: runs/checkpoints
+checkpoint_every: 10

@@ -6,3 +6,4 @@ levels: 5
 batch_size: 500
 seed: ${seed}
 checkpoint_dir: runs/checkpoints
+checkpoint_every: 10

@@ -8,3 +8,4 @@ eliminate_duplicates: true
 crossover: {prob: 0.9, eta: 30}
 mutation: {prob: 1.0, eta: 20}
 checkpoint_dir: runs/checkpoints
+checkpoint_every: 10

@@ -4,3 +4,4 @@ pop_size: 100
 n_gen: 100
 seed: ${seed}
 checkpoint_dir: runs/checkpoints
+checkpoint_every: 10

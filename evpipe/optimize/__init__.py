@@ -1,7 +1,8 @@
 """mode=optimize: run (or resume) the study declared in `cfg.problem` with `cfg.optimizer`.
 
 `main(cfg, store) -> run_id` starts a run (or continues `cfg.resume`: a run_id or `latest`),
-runs the generations (each one batch evaluation, stored with its statistics and checkpointed),
+runs the generations (each one batch evaluation, stored with its statistics; a checkpoint every
+`optimizer.checkpoint_every` generations),
 marks the final non-dominated feasible set in `pareto`, prints a Table-2-style summary and
 finishes the run ('finished', or 'interrupted' / 'failed' when stopped).
 """
@@ -19,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.evaluate import Evaluator, close_backend, make_backend
-from evpipe.optimize.algorithms import EVProblem, make_algorithm
+from evpipe.optimize.algorithms import EVProblem, count_setting, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
 from evpipe.problem import Problem
@@ -36,8 +37,10 @@ def checkpoint_path(cfg: DictConfig, run_id: str) -> Path:
 
 
 def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) -> str:
-    """Run or resume the study; `callback(generation)` is called after each checkpoint."""
+    """Run or resume the study; `callback(generation)` is called after each generation (after
+    its checkpoint, when one is due)."""
     problem = Problem.from_cfg(cfg)
+    every = count_setting(cfg.optimizer, "checkpoint_every")
     fingerprint = _fingerprint(cfg, evpipe.model_hash(cfg, problem.names))
     backend = make_backend(cfg)
     if cfg.get("resume"):
@@ -51,9 +54,8 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
         evaluator = Evaluator(cfg, store, run_id, problem, backend)
         stored = _stored_generations(store, run_id)
         state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
-        run_generations(
-            state, problem, store, run_id, checkpoint_path(cfg, run_id), stored["stats"], callback
-        )
+        run_generations(state, problem, store, run_id, checkpoint_path(cfg, run_id),
+                        stored["stats"], callback, checkpoint_every=every)
         _finish(state, problem, store, run_id)
     except KeyboardInterrupt:
         log.warning("run %s interrupted; continue it with resume=%s", run_id, run_id)
@@ -73,7 +75,8 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
 def _fingerprint(cfg: DictConfig, model_hash: str) -> str:
     """What must not change between an interrupted run and its resumption."""
     optimizer = OmegaConf.to_container(cfg.optimizer, resolve=True)
-    optimizer.pop("checkpoint_dir", None)
+    for key in ("checkpoint_dir", "checkpoint_every"):  # where and how often, not what
+        optimizer.pop(key, None)
     text = OmegaConf.to_yaml(
         OmegaConf.create(
             {"problem": cfg.problem, "optimizer": optimizer, "model_hash": model_hash}

@@ -146,7 +146,7 @@ def _ref_dirs(opt: DictConfig, n_obj: int) -> np.ndarray:
     return get_reference_directions("das-dennis", n_obj, n_partitions=int(opt.n_partitions))
 
 
-def _count(opt: DictConfig, key: str, minimum: int = 1) -> int:
+def count_setting(opt: DictConfig, key: str, minimum: int = 1) -> int:
     """A whole-number setting of the optimizer config, at least `minimum`."""
     value = opt.get(key)
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -161,7 +161,7 @@ def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
     common = {"seed": int(opt.seed)}
     if kind == "nsga2":
         algorithm = NSGA2(
-            pop_size=_count(opt, "pop_size", 2),
+            pop_size=count_setting(opt, "pop_size", 2),
             repair=repair,
             eliminate_duplicates=bool(opt.eliminate_duplicates),
             **_operators(opt),
@@ -171,7 +171,7 @@ def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
         ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
         algorithm = NSGA3(
             ref_dirs=ref_dirs,
-            pop_size=max(_count(opt, "pop_size", 2), len(ref_dirs)),
+            pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
             repair=repair,
             eliminate_duplicates=bool(opt.eliminate_duplicates),
             **_operators(opt),
@@ -181,14 +181,14 @@ def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
         ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
         algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), **common)
     elif kind == "random":
-        algorithm = RandomSearch(_count(opt, "pop_size", 2), repair, **common)
+        algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, **common)
     elif kind == "grid":
         points = grid_points(problem, opt.levels)
-        batch = _count(opt, "batch_size")
+        batch = count_setting(opt, "batch_size")
         return GridSearch(points, batch, **common), math.ceil(len(points) / batch)
     else:
         raise ConfigError(
             f"optimizer.kind: unknown {kind!r}; allowed: ['nsga2', 'nsga3', 'ctaea', 'random', "
             "'grid']"
         )
-    return algorithm, _count(opt, "n_gen")
+    return algorithm, count_setting(opt, "n_gen")

@@ -2,9 +2,11 @@
 
 One generation: ask the algorithm, evaluate the population in one batch (stored in one
 transaction), update the archive of non-dominated feasible designs and store the generation's
-statistics (in the batch's database session), tell the algorithm, then checkpoint. The
-checkpoint (dill) holds the whole `StudyState`, including the algorithm and its random generator,
-so a resumed study continues exactly where the interrupted one stopped.
+statistics (in the batch's database session), tell the algorithm. The checkpoint (dill) holds the
+whole `StudyState`, including the algorithm and its random generator; it is written before the
+first generation and after every `checkpoint_every`-th one. A resumed study continues from it and
+replays the generations stored after it from the database (nothing is simulated or stored twice),
+so it ends exactly where an uninterrupted one does.
 """
 
 from __future__ import annotations
@@ -124,12 +126,16 @@ def run_generations(
     checkpoint: Path,
     stored_generations: set[int],
     callback: Callable[[int], None] | None = None,
+    checkpoint_every: int = 1,
 ) -> StudyState:
-    """Run the remaining generations of `state`, checkpointing after each one."""
+    """Run the remaining generations of `state`; checkpoint at the start of a new study and
+    after every `checkpoint_every`-th generation."""
     algorithm = state.algorithm
     bar = tqdm(
         total=state.n_gen, initial=state.generation, unit="gen", disable=quiet(), desc=run_id
     )
+    if state.generation == 0:
+        save_checkpoint(state, checkpoint)  # a stop in the first generations can be resumed
     with bar:
         while algorithm.has_next():
             pop = algorithm.ask()
@@ -144,7 +150,8 @@ def run_generations(
             algorithm.tell(infills=pop)
             _log_shortfall(algorithm, generation, len(wide))
             n_feasible = int(wide["feasible"].sum())
-            save_checkpoint(state, checkpoint)
+            if generation % checkpoint_every == 0:
+                save_checkpoint(state, checkpoint)
             hv = state.hypervolume[-1]
             bar.set_postfix(
                 evals=state.n_evals,
