@@ -219,8 +219,7 @@ class Evaluator:
 
     def _unique(self, X: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray]:
         """Unique rows of X (first occurrence order) and each row's index into them."""
-        codes = X.groupby(self.variables, sort=False).ngroup().to_numpy()
-        first = pd.Series(np.arange(len(X))).groupby(codes).first().to_numpy()
+        first, codes = unique_rows(X[self.variables])
         return X.iloc[first].reset_index(drop=True), codes
 
     def _cache_hits(self, unique: pd.DataFrame) -> pd.Series:
@@ -304,6 +303,19 @@ class Evaluator:
         head = ["design_id", *dict.fromkeys([*self.variables, *ALIASES])]
         head += [*STATUS_COLUMNS, "feasible", "constraint_violation", "cached"]
         return wide[head + sorted(c for c in wide.columns if c not in head)]
+
+
+def unique_rows(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Positions of the first occurrence of each distinct row (in order), and each row's index
+    into them."""
+    index: dict[tuple, int] = {}
+    first, codes = [], np.empty(len(frame), dtype=np.int64)
+    for i, row in enumerate(zip(*(frame[c].tolist() for c in frame.columns), strict=True)):
+        code = index.setdefault(row, len(first))
+        if code == len(first):
+            first.append(i)
+        codes[i] = code
+    return np.array(first, dtype=np.int64), codes
 
 
 def _normalise(results: pd.DataFrame) -> pd.DataFrame:

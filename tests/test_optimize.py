@@ -19,7 +19,7 @@ from pymoo.problems import get_problem
 import evpipe
 import evpipe.optimize.study as study_module
 from evpipe.db import Store
-from evpipe.evaluate import Evaluator
+from evpipe.evaluate import Evaluator, unique_rows
 from evpipe.optimize import main
 from evpipe.optimize.algorithms import EVProblem, IntegerRepair, make_algorithm
 from evpipe.optimize.study import (
@@ -28,6 +28,7 @@ from evpipe.optimize.study import (
     quiet,
     run_generations,
     save_checkpoint,
+    update_archive,
 )
 from evpipe.problem import INVALID_CV, Objective, Problem, Variable
 from evpipe.runinfo import run_record
@@ -247,6 +248,31 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     assert len(store.rows) == 60 and state.n_evals == 40 * 60
     hvs = [r[-1] for r in store.rows]
     assert all(b >= a for a, b in zip(hvs, hvs[1:], strict=False))  # archive HV never drops
+
+
+def test_unique_rows_numbers_rows_in_first_occurrence_order():
+    frame = pd.DataFrame({"ns": [3, 1, 3, 2, 1, 3], "emf": [0.5, 0.2, 0.5, 0.2, 0.2, 0.7]})
+    first, codes = unique_rows(frame)
+    assert first.tolist() == [0, 1, 3, 5]
+    assert codes.tolist() == frame.groupby(["ns", "emf"], sort=False).ngroup().tolist()
+
+
+def test_archive_keeps_first_evaluations_and_else_the_least_infeasible():
+    problem = Problem((Variable("x", "x", "real", 0, 1),),
+                      (Objective("f1", "min"), Objective("f2", "min")))
+
+    def wide(ids, x, f1, f2, feasible, cv):
+        return pd.DataFrame({"design_id": ids, "x": x, "status": "ok", "f1": f1, "f2": f2,
+                             "feasible": feasible, "constraint_violation": cv})
+
+    first = wide([1, 2, 3], [0.1, 0.2, 0.3], [1.0, 2.0, 3.0], [3.0, 2.0, 3.0],
+                 [True, True, False], [0.0, 0.0, 1.0])
+    archive = update_archive(None, first, problem)
+    assert archive["design_id"].tolist() == [1, 2]
+    again = wide([4, 5], [0.2, 0.4], [0.5, 0.5], [0.5, 2.5], [True, True], [0.0, 0.0])
+    assert update_archive(archive, again, problem)["design_id"].tolist() == [2, 5]  # 4 repeats 2
+    none = wide([6, 7, 8], [0.1, 0.2, 0.3], [1.0] * 3, [1.0] * 3, [False] * 3, [2.0, 1.0, 1.0])
+    assert update_archive(None, none, problem)["design_id"].tolist() == [7]
 
 
 def test_checkpoint_falls_back_to_dill_for_what_pickle_cannot(tmp_path):

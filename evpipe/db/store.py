@@ -111,6 +111,8 @@ def _records(frame: pd.DataFrame) -> list[dict]:
 
 
 def _integers(values: pd.Series, name: str) -> pd.Series:
+    if isinstance(values.dtype, np.dtype) and values.dtype.kind in "iu":
+        return values.astype("int64")  # already whole numbers (the evaluator's case)
     numeric = pd.to_numeric(values, errors="coerce")
     bad = numeric.isna() | (numeric != numeric.round())
     if bad.any():

@@ -28,6 +28,7 @@ from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from tqdm import tqdm
 
+from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
 
 log = logging.getLogger(__name__)
@@ -79,14 +80,14 @@ def update_archive(archive: pd.DataFrame | None, wide: pd.DataFrame, problem: Pr
     constraint violation, then lowest design_id).
     """
     pool = wide if archive is None else pd.concat([archive, wide], ignore_index=True)
-    pool = pool.drop_duplicates(subset=problem.names, keep="first").reset_index(drop=True)
-    feasible = pool[pool["feasible"].to_numpy(dtype=bool)].reset_index(drop=True)
-    if feasible.empty:
-        return (
-            pool.sort_values(["constraint_violation", "design_id"]).head(1).reset_index(drop=True)
-        )
-    front = NonDominatedSorting().do(problem.objectives(feasible), only_non_dominated_front=True)
-    return feasible.iloc[np.sort(front)].reset_index(drop=True)
+    first = unique_rows(pool[problem.names])[0]
+    feasible = first[pool["feasible"].to_numpy(dtype=bool)[first]]
+    if not len(feasible):
+        least = pool.iloc[first].sort_values(["constraint_violation", "design_id"]).head(1)
+        return least.reset_index(drop=True)
+    F = problem.objectives(pool.iloc[feasible])
+    front = NonDominatedSorting().do(F, only_non_dominated_front=True)
+    return pool.iloc[feasible[np.sort(front)]].reset_index(drop=True)
 
 
 def hypervolume(state: StudyState, problem: Problem) -> float | None:
@@ -100,8 +101,10 @@ def hypervolume(state: StudyState, problem: Problem) -> float | None:
 
 def fix_normalisation(state: StudyState, wide: pd.DataFrame, problem: Problem) -> None:
     """Fix ideal and scale from the first generation with valid designs (kept for the run)."""
+    if state.hv_ideal is not None:
+        return
     valid = problem.valid(wide)
-    if state.hv_ideal is not None or not valid.any():
+    if not valid.any():
         return
     F = problem.objectives(wide[valid])
     span = F.max(axis=0) - F.min(axis=0)
