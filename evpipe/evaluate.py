@@ -146,14 +146,16 @@ class Evaluator:
         records its generation there, so that a generation opens the database file once).
         """
         X = self.designs(X)
-        unique, inverse = self._unique(X)
-        hits = self._cache_hits(unique)
+        first, inverse = unique_rows(X)
+        unique = X.iloc[first].reset_index(drop=True)
+        keys = self._cache_keys(X) if self.use_cache else None
+        hits = self._cache_hits(None if keys is None else [keys[i] for i in first], len(unique))
         simulated = self._simulate(unique, hits)
         with self.store.session():  # read-back, write and after_store: one open of the file
             results = self._combine(hits, simulated)
             wide = self._wide(X, results.iloc[inverse], hits.iloc[inverse])
             metric_columns = [c for c in results.columns if c not in STATUS_COLUMNS]
-            wide = self._write(wide, metric_columns, generation)
+            wide = self._write(wide, metric_columns, generation, keys)
             if after_store is not None:
                 after_store(wide)
         if len(unique) < len(X):
@@ -173,14 +175,16 @@ class Evaluator:
         wide["cached_from"] = cached_from.reset_index(drop=True)
         return wide
 
-    def _write(self, wide: pd.DataFrame, metric_columns: list[str], generation) -> pd.DataFrame:
-        """Store the batch (one transaction), remember it for the cache; the ordered wide rows."""
+    def _write(self, wide: pd.DataFrame, metric_columns: list[str], generation,
+               keys: list[tuple] | None) -> pd.DataFrame:
+        """Store the batch (one transaction), remember its cache `keys` (one per row); the
+        ordered wide rows."""
         stored = self._store_frame(wide)
         ids = self.store.write_designs(
             self.run_id, stored, _long_metrics(wide[metric_columns]), generation=generation
         )
         if self._index is not None:
-            self._remember(design_keys(stored), ids, stored["status"])
+            self._remember(keys, ids, stored["status"])
         wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
         wide["cached"] = wide.pop("cached_from").notna()
         return self._order(wide)
@@ -217,20 +221,19 @@ class Evaluator:
         wide["cached"] = wide.pop("cached_from").notna()
         return self._order(wide)
 
-    def _unique(self, X: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray]:
-        """Unique rows of X (first occurrence order) and each row's index into them."""
-        first, codes = unique_rows(X[self.variables])
-        return X.iloc[first].reset_index(drop=True), codes
+    def _cache_keys(self, X: pd.DataFrame) -> list[tuple]:
+        """The cache key of each row of X (designs with the fixed aliases)."""
+        return _key_tuples(design_keys(self._keys(X.assign(**self.fixed))))
 
-    def _cache_hits(self, unique: pd.DataFrame) -> pd.Series:
-        """design_id of the stored design to reuse for each unique design (NA: simulate it)."""
-        if not self.use_cache:
-            return pd.Series(pd.NA, index=range(len(unique)), dtype="Int64")
+    def _cache_hits(self, keys: list[tuple] | None, n: int) -> pd.Series:
+        """design_id of the stored design to reuse for each of the n unique designs with these
+        cache keys (NA: simulate it; all NA without the cache, keys None)."""
+        if keys is None:
+            return pd.Series(pd.NA, index=range(n), dtype="Int64")
         if self._index is None:
             self._index = {}
             stored = self.store.cache_index(self.model_hash)
-            self._remember(stored, stored["design_id"], stored["status"])
-        keys = _key_tuples(design_keys(self._keys(unique.assign(**self.fixed))))
+            self._remember(_key_tuples(stored), stored["design_id"], stored["status"])
         return pd.Series([self._index.get(k, (None,))[0] for k in keys], dtype="Int64")
 
     def _simulate(self, unique: pd.DataFrame, hits: pd.Series) -> pd.DataFrame | None:
@@ -255,12 +258,12 @@ class Evaluator:
             parts.append(simulated)
         return _normalise(pd.concat(parts).sort_index())
 
-    def _remember(self, keys: pd.DataFrame, design_ids, statuses: pd.Series) -> None:
-        """Add stored designs (their key columns, ids and statuses) to the in-memory cache
+    def _remember(self, keys: list[tuple], design_ids, statuses: pd.Series) -> None:
+        """Add stored designs (their cache keys, ids and statuses) to the in-memory cache
         index, keeping the store's preference: an ok design over a failed one, then the
         oldest."""
         ok = (statuses == "ok").tolist()
-        for key, design_id, good in zip(_key_tuples(keys), design_ids, ok, strict=True):
+        for key, design_id, good in zip(keys, design_ids, ok, strict=True):
             known = self._index.get(key)
             if known is None or (good and not known[1]):
                 self._index[key] = (int(design_id), good)
