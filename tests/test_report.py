@@ -229,3 +229,18 @@ def test_figures_are_split_between_the_processes_by_drawing_time():
 
     largest = max(render.DRAW_COST.values())
     assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest
+
+
+def test_parallel_draws_the_pareto_set_as_one_collection_under_the_picks():
+    from matplotlib.collections import LineCollection
+
+    from evpipe.report import figures
+
+    front = pd.DataFrame({"design_id": [1, 2, 3], "ns": [60, 80, 100], "emf": [0.2, 0.4, 0.3]})
+    picks = pd.DataFrame({"rule": ["knee"], "design_id": [2]})
+    ax = figures.parallel(front, ["ns", "emf"], picks, {"knee": "red"}).axes[0]
+    (designs,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+    scaled = [s[:, 1] for s in designs.get_segments()]  # each design scaled to the set's range
+    np.testing.assert_allclose(scaled, [[0, 0], [0.5, 1], [1, 0.5]])
+    pick = [line for line in ax.lines if line.get_color() == "red"]
+    assert len(pick) == 1 and pick[0].get_zorder() >= designs.get_zorder()

@@ -13,7 +13,9 @@ import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from evpipe.report.labels import (
@@ -151,8 +153,11 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
         fig = new_figure(max(1.5 * len(columns), 7.0), 4.8)
         ax = fig.subplots()
         x = np.arange(len(columns))
-        for row in scaled.to_numpy():
-            ax.plot(x, row, color=PARETO_COLOUR, alpha=0.35, linewidth=0.8)
+        rows = np.stack(np.broadcast_arrays(x, scaled.to_numpy()), axis=-1)
+        ax.add_collection(LineCollection(  # one artist, drawn like a Line2D per design
+            rows, colors=PARETO_COLOUR, alpha=0.35, linewidths=0.8, zorder=Line2D.zorder,
+            capstyle=matplotlib.rcParams["lines.solid_capstyle"],
+            joinstyle=matplotlib.rcParams["lines.solid_joinstyle"]))
         picked = _pick_points(front, picks)
         for rule, rows in picked.groupby("rule", sort=False):
             pos = front.index[front["design_id"].isin(rows["design_id"])]
