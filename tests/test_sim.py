@@ -7,8 +7,11 @@ import pandas as pd
 import pytest
 
 import evpipe
+from evpipe.components.battery import ocv_slopes
 from evpipe.scenarios import cycles
+from evpipe.sim import kernel as K
 from evpipe.sim.kernel import ENERGY_TERMS
+from evpipe.sim.params import param_matrix
 from tests.conftest import compose_cfg
 
 DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
@@ -101,6 +104,25 @@ def test_standstill_skip_is_exact():
     skipped = _run(designs, "sim.path=forward")
     stepped = _run(designs, "sim.path=forward", traces=True)
     pd.testing.assert_frame_equal(skipped.energy, stepped.energy)
+
+
+def test_a_finished_design_stays_out_of_the_closed_form_pass():
+    """A design past the end of the trace is inert, neither deferred nor off its OCV segment.
+
+    Otherwise a group holding one design finished in closed form while another still steps
+    would go through the scalar pass at every remaining step (results unchanged, 25 % slower).
+    """
+    model, _ = evpipe.validate(compose_cfg())
+    soc_pts, ocv_pts = model.ocv_table
+    params = param_matrix(model, pd.DataFrame([DEFAULT]))
+    ocv_k = ocv_slopes(soc_pts, ocv_pts)
+    S = np.zeros(len(K.LANE_VARS) * K.W)
+    K._load(S, 0, params[0], model.motor_kind, 0.0, 0.0, soc_pts, ocv_pts, ocv_k)
+    S[K.CALM] = 10 * K.STEADY_STEPS  # settled at standstill on a zero tail...
+    for live, expected in ((1.0, (1, 0, 1)), (0.0, (0, 1, 0))):  # ... deferred while live
+        S[K.LIVE] = live
+        counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.1, 10.0, 0, 10)
+        assert counts == expected  # (live, inert, off)
 
 
 def test_dt_convergence():

@@ -83,9 +83,6 @@ FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER = 1, 2, 3
 
 KMH_100 = 100.0 / 3.6
 
-
-KMH_100 = 100.0 / 3.6
-
 # A state counts as settled when the controller is frozen and the speed changes by less than
 # STEADY_UP_MPS2 up or STEADY_DOWN_MPS2 down (the slow fade of a power limit as the SoC falls).
 STEADY_UP_MPS2, STEADY_DOWN_MPS2 = 1e-6, 1e-3
@@ -340,7 +337,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         h = steps * dt
         # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
         # store is unconditional, a select of the new or the kept value.
-        defer = settled_tail and not chunks  # left to the caller's closed-form pass
+        defer = live and settled_tail and not chunks  # left to the caller's closed-form pass
         ok = live and math.isfinite(current) and not defer
         g = h if ok else 0.0  # the step's weight in the accounts
         soc_new = soc - current * h * inv_cap if ok else soc
