@@ -125,6 +125,16 @@ def test_a_finished_design_stays_out_of_the_closed_form_pass():
         assert counts == expected  # (live, inert, off)
 
 
+@pytest.mark.parametrize("path", ["forward", "fast"])
+def test_v10_and_t100_are_recorded_under_full_demand_only(path):
+    """The kernel's V10 and 0-100 km/h records exist for the acceleration test, NaN elsewhere."""
+    energy = _run([DEFAULT], f"sim.path={path}").energy.set_index("scenario")
+    assert 55.0 < energy.loc["acceleration", "v10_mps"] * 3.6 < 65.0
+    assert 5.0 < energy.loc["acceleration", "t_100kmh_s"] < 30.0
+    for scenario in ("nedc", "max_speed"):
+        assert np.isnan(energy.loc[scenario, ["v10_mps", "t_100kmh_s"]].astype(float)).all()
+
+
 def test_dt_convergence():
     coarse = _run([DEFAULT])
     fine = _run([DEFAULT], "sim.dt_s=0.01")

@@ -37,7 +37,7 @@ DRIVE_MARGIN = 1e-3  # a demand within this fraction of the drive envelope goes 
 # Parameters that shape the node trajectory besides m_eff: they must be equal across the batch.
 TRAJECTORY_PARAMS = (K.M_KG, K.AREA, K.CD, K.CRR, K.RHO, K.G, K.KP, K.KI, K.KD, K.BRAKE_MAX)
 # Node statistics of a trajectory, interpolated per design like the speeds.
-(S_MAXERR, S_SSE, S_NERR, S_VMAX, S_V10, S_T100, S_VEND) = range(7)
+(S_MAXERR, S_SSE, S_NERR, S_VMAX, S_VEND) = range(5)
 
 
 @njit(cache=True, error_model="numpy")
@@ -51,7 +51,7 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
     n = ref.shape[0] - 1
     v, integ, e_prev = v0, 0.0, ref[0] - v0
     max_err = sse = 0.0
-    v_max, v10, t100 = v0, math.nan, math.nan
+    v_max = v0
     for k in range(n):
         speed[k] = v
         err = ref[k] - v
@@ -64,17 +64,12 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
         v_new = max(v + dt * (m_eff * a_cmd - (f_static + aero_k * v * v)) / m_eff, 0.0)
         max_err = max(max_err, abs(err))
         sse += err * err
-        t0 = k * dt
-        if t0 < 10.0 <= t0 + dt:
-            v10 = v + (v_new - v) * (10.0 - t0) / dt
-        if math.isnan(t100) and v < K.KMH_100 <= v_new:
-            t100 = t0 + dt * (K.KMH_100 - v) / (v_new - v)
         v = v_new
         v_max = max(v_max, v)
     speed[n] = v
     err = ref[n] - v
     stats[S_MAXERR], stats[S_SSE], stats[S_NERR] = max(max_err, abs(err)), sse + err * err, n + 1
-    stats[S_VMAX], stats[S_V10], stats[S_T100], stats[S_VEND] = v_max, v10, t100, v
+    stats[S_VMAX], stats[S_VEND] = v_max, v
 
 
 @njit(cache=True, error_model="numpy")
@@ -211,8 +206,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     out[:] = 0.0
     out[K.O_DIST], out[K.O_MAXERR], out[K.O_SSE] = dist, stat[S_MAXERR], stat[S_SSE]
     out[K.O_NERR], out[K.O_SOC], out[K.O_ETERM], out[K.O_EWPOS] = stat[S_NERR], soc, e_term, e_wpos
-    out[K.O_PPEAK], out[K.O_VMAXR], out[K.O_V10] = p_peak, stat[S_VMAX], stat[S_V10]
-    out[K.O_T100], out[K.O_ECHEM], out[K.O_EINT], out[K.O_EINV] = stat[S_T100], e_chem, e_int, e_inv
+    out[K.O_PPEAK], out[K.O_VMAXR], out[K.O_V10] = p_peak, stat[S_VMAX], math.nan
+    out[K.O_T100], out[K.O_ECHEM], out[K.O_EINT], out[K.O_EINV] = math.nan, e_chem, e_int, e_inv
     out[K.O_ECU], out[K.O_EVISC], out[K.O_EGEAR], out[K.O_EROLL] = e_cu, e_visc, e_gear, e_roll
     out[K.O_EAERO], out[K.O_EGRADE], out[K.O_EBRAKE] = e_aero, e_grade, e_brake
     out[K.O_KE0], out[K.O_KE1] = 0.5 * m_eff * v0 * v0, 0.5 * m_eff * stat[S_VEND] * stat[S_VEND]
@@ -232,7 +227,7 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
     u_lo, u_hi = 1.0 / m_a, 1.0 / m_b
     speed = np.empty((2, n_steps + 1))
     accel = np.empty((2, n_steps))
-    stats = np.empty((2, 7))
+    stats = np.empty((2, 5))
     for node, m_node in enumerate((m_a, m_b)):
         pid_trajectory(params[0], ref, dt, grade, v0, m_node, speed[node], accel[node],
                        stats[node])

@@ -61,7 +61,8 @@ PARAMS = (
  NS, NP, SOC0, RCELL, ETA_INV, MOD_MAX, PMAX, CMAX, WMAX, WBAND, EMF, R_PH, L_PH, M_PH, POLES,
  J_ROT, B_VISC, IPH_MAX, RG, ETA_G, RW, KP, KI, KD, BRAKE_MAX, V_REGEN) = range(len(PARAMS))
 
-# Scalar results per design, accumulated inside the loop (no traces needed).
+# Scalar results per design, accumulated inside the loop (no traces needed). v10_mps and
+# t_100kmh_s are recorded under full demand only (the acceleration test); NaN otherwise.
 OUTPUTS = (
     "distance_m", "max_abs_error_mps", "sum_sq_error", "n_error", "soc_end", "e_terminal_j",
     "e_wheel_pos_j", "p_terminal_peak_w", "v_max_reached_mps", "v10_mps", "t_100kmh_s",
@@ -363,17 +364,18 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         n_steps = steps if ok else 0.0
         S[SSE + l] += err * err * n_steps
         S[NERR + l] += n_steps
-        t0 = kl * dt
-        at10 = ok and t0 < 10.0 <= t0 + h  # V10 interpolates within this step (at `_unload`)
-        v10_at, v10_v0, v10_v1 = S[V10AT + l], S[V10V0 + l], S[V10V1 + l]
-        S[V10AT + l] = t0 if at10 else v10_at
-        S[V10V0 + l] = v if at10 else v10_v0
-        S[V10V1 + l] = v_new if at10 else v10_v1
-        t100_at, t100_v0, t100_v1 = S[T100AT + l], S[T100V0 + l], S[T100V1 + l]
-        at100 = ok and t100_at < 0.0 and v < KMH_100 <= v_new
-        S[T100AT + l] = t0 if at100 else t100_at
-        S[T100V0 + l] = v if at100 else t100_v0
-        S[T100V1 + l] = v_new if at100 else t100_v1
+        if full_demand:  # the step-crossing records of V10 and t_0-100 (see OUTPUTS)
+            t0 = kl * dt
+            at10 = ok and t0 < 10.0 <= t0 + h  # V10 interpolates within this step (`_unload`)
+            v10_at, v10_v0, v10_v1 = S[V10AT + l], S[V10V0 + l], S[V10V1 + l]
+            S[V10AT + l] = t0 if at10 else v10_at
+            S[V10V0 + l] = v if at10 else v10_v0
+            S[V10V1 + l] = v_new if at10 else v10_v1
+            t100_at, t100_v0, t100_v1 = S[T100AT + l], S[T100V0 + l], S[T100V1 + l]
+            at100 = ok and t100_at < 0.0 and v < KMH_100 <= v_new
+            S[T100AT + l] = t0 if at100 else t100_at
+            S[T100V0 + l] = v if at100 else t100_v0
+            S[T100V1 + l] = v_new if at100 else t100_v1
         S[TRV + l], S[TRCUR + l], S[TRPTERM + l], S[TRTEM + l], S[TRWM + l] = (
             v, current, p_term, t_em, wm)
         S[V + l], S[SOC + l] = v_end, soc_new
@@ -400,16 +402,25 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
 
 @njit(cache=True, error_model="numpy")
 def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
-    """`_advance` of lanes 0..nl-1, vectorised; settled lanes are deferred (not committed)."""
-    return _advance(S, 0, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                    False)
+    """`_advance` of lanes 0..nl-1, vectorised; settled lanes are deferred (not committed).
+
+    One vector loop per demand mode: each drops the other's code (the PID and regen under full
+    demand, the V10 and t_0-100 records otherwise).
+    """
+    if full_demand:
+        return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                        False)
+    return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, False)
 
 
 @njit(cache=True, error_model="numpy")
 def _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
     """`_advance` of lane l alone, with the closed-form advance of a settled state."""
-    return _advance(S, l, l + 1, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from,
-                    n, True)
+    if full_demand:
+        return _advance(S, l, l + 1, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from,
+                        n, True)
+    return _advance(S, l, l + 1, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                    True)
 
 
 @njit(cache=True, error_model="numpy")
@@ -537,7 +548,7 @@ def _group(P, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_
             break
         k += 1
         if ref_k == 0.0 and n_inert == nl and not want_trace and nxt[k - 1] > k:
-            k = _skip_idle(S, nl, k, nxt[k - 1], dt)
+            k = _skip_idle(S, nl, k, nxt[k - 1], dt, full_demand)
     codes = np.zeros(nl, dtype=np.int64)
     for l in range(nl):
         _unload(S, l, P[l], kind, ref, dt, grade, v0, full_demand, out[l])
@@ -546,7 +557,7 @@ def _group(P, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_
 
 
 @njit(cache=True, error_model="numpy")
-def _skip_idle(S, nl, k, k_next, dt):
+def _skip_idle(S, nl, k, k_next, dt, full_demand):
     """Jump every (inert) lane from step k to k_next, as the steps between would: return k_next."""
     skipped = k_next - k
     for l in range(nl):
@@ -554,7 +565,7 @@ def _skip_idle(S, nl, k, k_next, dt):
             S[NERR + l] += skipped
             S[CALM + l] += skipped
             S[KL + l] += skipped
-            for q in range(k, k_next):  # V10 of a car standing still at t = 10 s
+            for q in range(k, k_next if full_demand else k):  # V10 of a car without torque
                 if q * dt < 10.0 <= q * dt + dt:
                     S[V10AT + l], S[V10V0 + l], S[V10V1 + l] = q * dt, 0.0, 0.0
     return k_next
