@@ -13,6 +13,7 @@ BENCHMARKS = [
     ["step_cost.py"],  # forward kernel ns per design step, one core
     ["scaling.py"],
     ["memory.py"],     # also the fast path's throughput at a batch of 100,000
+    ["memory.py", "--path", "forward"],  # ... and the forward kernel's
     ["peers.py"],
     ["study.py"],      # the NSGA-II study wall time (issue 5's benchmark), when present
     ["abc_nedc.py"],   # one NEDC with pmsm_abc (issue 6's benchmark), when present
