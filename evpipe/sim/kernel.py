@@ -565,7 +565,9 @@ def _skip_idle(S, nl, k, k_next, dt, full_demand):
             S[NERR + l] += skipped
             S[CALM + l] += skipped
             S[KL + l] += skipped
-            for q in range(k, k_next if full_demand else k):  # V10 of a car without torque
+            if not full_demand:  # V10 is recorded under full demand only (see OUTPUTS)
+                continue
+            for q in range(k, k_next):  # V10 of a car that has no torque at standstill
                 if q * dt < 10.0 <= q * dt + dt:
                     S[V10AT + l], S[V10V0 + l], S[V10V1 + l] = q * dt, 0.0, 0.0
     return k_next
