@@ -36,16 +36,13 @@ from evpipe.components.battery import current_for_power_a
 from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import MOTOR_KINDS, drive_torque_max_nm, regen_torque_max_nm
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
-from evpipe.components.vehicle import road_load_n
 
 # The forward kernel's column layout (parameters, outputs, traces, failure codes): one
 # definition; numba's cache is keyed by the whole physics source (evpipe/_source.py).
 from evpipe.sim.kernel import (
-    AREA,
     B_VISC,
     BRAKE_MAX,
     CAP_AH,
-    CD,
     CMAX,
     CRR,
     EMF,
@@ -91,7 +88,6 @@ from evpipe.sim.kernel import (
     POLES,
     R_PH,
     RG,
-    RHO,
     RW,
     SOC0,
     TRACES,
@@ -102,7 +98,9 @@ from evpipe.sim.kernel import (
     drive_power_max_w,
     motor_of,
     pack_of,
+    road_load_of,
     state_failure,
+    terminal_speed_mps,
 )
 
 #: Sub-steps per electrical period at wmax and per (L - M) / R: the automatic sub-step is
@@ -165,29 +163,6 @@ def _regen_max(p, wm, v, p_charge_w):
     """Regeneration envelope of the phasor reading (incl. the deepest its equations allow)."""
     fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
     return fade * regen_torque_max_nm(motor_of(p, KIND_PHASOR), wm, p_charge_w)
-
-
-@njit(cache=True)
-def _road_load(p, v, grade):
-    return road_load_n(v, p[M_KG], p[CRR], grade, p[RHO], p[AREA], p[CD], p[G])
-
-
-@njit(cache=True)
-def _terminal_speed(p, voc, grade):
-    """Top speed under sustained full demand: the steady force balance, by bisection."""
-    k_g = p[RG] / p[RW]
-    p_drive, _ = _battery_limits_w(p, voc)
-    v_avail = p[MOD_MAX] * voc / 2.0
-    v_lo, v_hi = 0.0, p[WMAX] * p[RW] / p[RG]
-    for _ in range(60):
-        v_mid = 0.5 * (v_lo + v_hi)
-        wm = k_g * v_mid
-        t = _drive_max(p, wm, v_avail, p_drive) - p[B_VISC] * wm
-        if wheel_force_n(t, k_g, p[ETA_G]) > _road_load(p, v_mid, grade):
-            v_lo = v_mid
-        else:
-            v_hi = v_mid
-    return 0.5 * (v_lo + v_hi)
 
 
 @njit(cache=True)
@@ -256,7 +231,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             f_fb = 0.0
             if not full_demand:
                 f_fb = min(f_dem - wheel_force_n(t_dem - drag_nm, k_g, p[ETA_G]), 0.0)
-            f_res = _road_load(p, v, grade)
+            f_res = road_load_of(p, v, grade)
             v_new = max(v + h * (f_motor + f_fb - f_res) / m_eff, 0.0)
             f_other = m_eff * (v_new - v) / h - f_motor  # = f_fb - f_res as actually applied
             v_mid = 0.5 * (v + v_new)
@@ -334,7 +309,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     out[O_SOC] = soc
     out[O_KE1] = 0.5 * m_eff * v * v
     if full_demand:
-        out[O_VTERM] = _terminal_speed(p, voc, grade)
+        out[O_VTERM] = terminal_speed_mps(p, KIND_PHASOR, voc, grade)
     return code
 
 

@@ -34,10 +34,41 @@ BLOCK = 64  # active steps per SoC/OCV update
 # around it, so its result does not depend on the rest of the batch.
 NODE_STEP = 0.01
 DRIVE_MARGIN = 1e-3  # a demand within this fraction of the drive envelope goes forward
+NG = 24  # motor-speed cells of the envelope bounds
+SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 # Parameters that shape the node trajectory besides m_eff: they must be equal across the batch.
 TRAJECTORY_PARAMS = (K.M_KG, K.AREA, K.CD, K.CRR, K.RHO, K.G, K.KP, K.KI, K.KD, K.BRAKE_MAX)
 # Node statistics of a trajectory, interpolated per design like the speeds.
 (S_MAXERR, S_SSE, S_NERR, S_VMAX, S_VEND) = range(5)
+
+
+@njit(cache=True, error_model="numpy")
+def _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k):
+    """Pack OCV of a parameter row at one SoC (its table segment searched from the start)."""
+    return open_circuit_v(soc, p[K.NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc, soc_pts, 0))
+
+
+@njit(cache=True, error_model="numpy")
+def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
+    """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
+
+    Cell i is (i - 1, i] * wmax / NG. The drive envelope falls with speed and rises with the OCV;
+    the regen one is rising-then-falling in the OCV and falling with speed or (phasor reading)
+    rising-then-falling in it. So the drive value at the cell's top speed, and the regen values at
+    both ends of the cell, at the ends of the SoC range, bound the envelopes for any speed in the
+    cell and SoC in range. A demand inside the bound needs no envelope evaluation; the margin
+    absorbs round-off.
+    """
+    voc_lo = _pack_ocv(p, soc_lo, soc_pts, ocv_pts, ocv_k)
+    voc_hi = _pack_ocv(p, soc_hi, soc_pts, ocv_pts, ocv_k)
+    dw = p[K.WMAX] / NG
+    regen_prev = 0.0
+    for i in range(NG + 1):
+        w = i * dw
+        drive[i] = K.drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
+        regen_top = min(K.regen_limit_nm(p, kind, w, voc_lo), K.regen_limit_nm(p, kind, w, voc_hi))
+        regen[i] = (regen_top if i == 0 else min(regen_top, regen_prev)) * (1.0 - 1e-9)
+        regen_prev = regen_top
 
 
 @njit(cache=True, error_model="numpy")
@@ -108,8 +139,8 @@ def _surely_saturates(p, kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
     """True when the drive envelope, even at the pass's highest OCV, misses a frontier point."""
     k_g = p[K.RG] / p[K.RW]
     m_eff = p[K.M_KG] + p[K.J_ROT] * k_g * k_g
-    soc = min(p[K.SOC0] + K.SOC_BAND, 1.0)
-    voc = open_circuit_v(soc, p[K.NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc, soc_pts, 0))
+    soc = min(p[K.SOC0] + SOC_BAND, 1.0)
+    voc = _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k)
     for q in range(front_v.shape[0]):
         wm = k_g * front_v[q]
         t_req = shaft_torque_nm(m_eff * front_a[q], k_g, p[K.ETA_G]) + p[K.B_VISC] * wm
@@ -140,8 +171,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     eta_inv, inv_eta_inv, m_per_dt = p[K.ETA_INV], 1.0 / p[K.ETA_INV], m_eff / dt
     soc = p[K.SOC0]
     j = ocv_segment(soc, soc_pts, 0)
-    drive_lb, regen_lb = np.empty(K.NG + 1), np.empty(K.NG + 1)
-    inv_dw = K.NG / p[K.WMAX]
+    drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
+    inv_dw = NG / p[K.WMAX]
     soc_lo, soc_hi = 1.0, 0.0
     e_chem = e_int = e_term = e_inv = e_cu = e_visc = e_gear = e_wpos = 0.0
     e_roll = e_aero = e_grade = e_brake = dist = p_peak = 0.0
@@ -151,8 +182,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
         voc = open_circuit_v(soc, p[K.NS], soc_pts, ocv_pts, ocv_k, j)
         inv_voc = 1.0 / voc
         if not soc_lo <= soc <= soc_hi:
-            soc_lo, soc_hi = max(soc - K.SOC_BAND, 0.0), min(soc + K.SOC_BAND, 1.0)
-            K.envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
+            soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
+            envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
         charge = 0.0
         for q in range(b0, min(b0 + BLOCK, n_act)):
             v = nodes[0, q] + w * nodes[1, q]
@@ -162,7 +193,7 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
             drag_nm = p[K.B_VISC] * wm
             t_req = f_dem * (t_per_f_pos if f_dem >= 0.0 else t_per_f_neg) + drag_nm
             t_em = t_req
-            cell = min(int(wm * inv_dw) + 1, K.NG)
+            cell = min(int(wm * inv_dw) + 1, NG)
             if t_req > drive_lb[cell]:
                 if t_req > K.drive_limit_nm(p, kind, wm, voc) * (1.0 - DRIVE_MARGIN):
                     return NEEDS_FORWARD

@@ -28,7 +28,6 @@ from evpipe.components.battery import (
     discharge_limit_a,
     ocv_segment,
     ocv_slopes,
-    open_circuit_v,
     pack_consts,
 )
 from evpipe.components.motor import (
@@ -91,8 +90,6 @@ STEADY_STEPS = 20  # ... for this many steps in a row (a limit cycle at an envel
 STEADY_ERR = 1e-7  # m/s: a tracking error this small leaves the PID integrator frozen
 SKIP_SOC = 0.002  # largest SoC change advanced in one closed-form step
 NEVER = 1 << 62  # steady_from that disables the closed-form advance
-NG = 24  # motor-speed cells of the envelope bounds
-SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -148,30 +145,7 @@ def regen_limit_nm(p, kind, wm, voc):
 
 
 @njit(cache=True, error_model="numpy")
-def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
-    """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
-
-    Cell i is (i - 1, i] * wmax / NG. The drive envelope falls with speed and rises with the OCV;
-    the regen one is rising-then-falling in the OCV and falling with speed or (phasor reading)
-    rising-then-falling in it. So the drive value at the cell's top speed, and the regen values at
-    both ends of the cell, at the ends of the SoC range, bound the envelopes for any speed in the
-    cell and SoC in range. A demand inside the bound needs no envelope evaluation; the margin
-    absorbs round-off.
-    """
-    voc_lo = open_circuit_v(soc_lo, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_lo, soc_pts, 0))
-    voc_hi = open_circuit_v(soc_hi, p[NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc_hi, soc_pts, 0))
-    dw = p[WMAX] / NG
-    regen_prev = 0.0
-    for i in range(NG + 1):
-        w = i * dw
-        drive[i] = drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
-        regen_top = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
-        regen[i] = (regen_top if i == 0 else min(regen_top, regen_prev)) * (1.0 - 1e-9)
-        regen_prev = regen_top
-
-
-@njit(cache=True, error_model="numpy")
-def _road_load(p, v, grade):
+def road_load_of(p, v, grade):
     return road_load_n(v, p[M_KG], p[CRR], grade, p[RHO], p[AREA], p[CD], p[G])
 
 
@@ -181,11 +155,11 @@ def _net_full_force_n(p, kind, voc, grade, v):
     k_g = p[RG] / p[RW]
     wm = k_g * v
     t_drive = drive_limit_nm(p, kind, wm, voc)
-    return wheel_force_n(t_drive - p[B_VISC] * wm, k_g, p[ETA_G]) - _road_load(p, v, grade)
+    return wheel_force_n(t_drive - p[B_VISC] * wm, k_g, p[ETA_G]) - road_load_of(p, v, grade)
 
 
 @njit(cache=True, error_model="numpy")
-def _terminal_speed(p, kind, voc, grade):
+def terminal_speed_mps(p, kind, voc, grade):
     """Top speed under sustained full demand: root of the steady force balance (bisection)."""
     if _net_full_force_n(p, kind, voc, grade, 0.0) <= 0.0:
         return 0.0
@@ -497,7 +471,7 @@ def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o):
     m_eff = S[MEFF + l]
     o[O_KE0], o[O_KE1] = 0.5 * m_eff * v0 * v0, 0.5 * m_eff * v * v
     if full_demand:
-        o[O_VTERM] = _terminal_speed(p, kind, S[VOC + l], grade)
+        o[O_VTERM] = terminal_speed_mps(p, kind, S[VOC + l], grade)
 
 
 @njit(cache=True, error_model="numpy")
