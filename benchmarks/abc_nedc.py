@@ -19,7 +19,7 @@ import evpipe
 from evpipe.sim import abc, params
 
 DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
-CONF = Path(__file__).resolve().parent.parent / "conf"
+CONF = Path(__file__).resolve().parent.parent / "evpipe" / "conf"
 
 
 def _config(conf_dir: Path, motor: str):

@@ -26,7 +26,7 @@ from evpipe import report
 from evpipe.db import Store
 from evpipe.optimize import main
 
-CONF = Path(__file__).resolve().parent.parent / "conf"
+CONF = Path(__file__).resolve().parent.parent / "evpipe" / "conf"
 
 
 def _config(tmp: str, pop: int, n_gen: int, seed: int, optimizer: str, db: str):

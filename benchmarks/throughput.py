@@ -34,7 +34,7 @@ BOXES = {
 
 def config(*overrides: str):
     """The project's composed config (the paper's study: NEDC, acceleration, max_speed)."""
-    conf = os.environ.get("EVPIPE_CONF_TMP", str(ROOT / "conf"))
+    conf = os.environ.get("EVPIPE_CONF_TMP", str(ROOT / "evpipe" / "conf"))
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         return compose(config_name="config", overrides=list(overrides))
 

@@ -25,8 +25,8 @@ from evpipe.problem import Problem
 from evpipe.runinfo import run_record
 from evpipe.scenarios.cycles import CycleError
 
-#: The config tree lives at the project root, next to the package (editable install).
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+#: The config tree ships inside the package (a checkout and a wheel alike).
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 #: Errors in the user's input or environment: shown as one line, exit status 2.
 USER_ERRORS = (ConfigError, CycleError, DecisionError, StoreError)
 

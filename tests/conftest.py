@@ -12,7 +12,7 @@ import sqlalchemy as sa
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parent.parent
-CONF = ROOT / "conf"
+CONF = ROOT / "evpipe" / "conf"
 PG_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 
 

@@ -27,7 +27,7 @@ from evpipe.decision import (
     weighted_sum,
 )
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[1] / "evpipe" / "conf"
 PAPER = parse_objectives(
     [
         {"key": "battery_mass_kg", "sense": "min"},

@@ -18,7 +18,7 @@ from evpipe.report.data import non_dominated
 from evpipe.report.labels import fmt, label, unit
 from evpipe.runinfo import run_record
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[1] / "evpipe" / "conf"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MASS = "vehicle.mass_kg"
 
