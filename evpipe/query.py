@@ -11,11 +11,10 @@ from decimal import Decimal
 
 import numpy as np
 import pandas as pd
-import sqlalchemy as sa
 from pandas.api.types import is_numeric_dtype
 from tabulate import tabulate
 
-from evpipe.db import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Store, StoreError
+from evpipe.db import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, SQLError, Store, StoreError
 
 FORMATS = ("table", "csv", "json", "markdown")
 
@@ -87,13 +86,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Store(args.db, read_only=True, lock_timeout_s=args.timeout) as store:
             frame = store.read_sql(args.sql)
+    except SQLError as exc:
+        print(f"evpipe.query: SQL error: {exc}", file=sys.stderr)
+        return 1
     except StoreError as exc:
         print(f"evpipe.query: {exc}", file=sys.stderr)
         return 2
-    except sa.exc.DBAPIError as exc:
-        reason = str(exc.orig).strip().splitlines()[0] if str(exc.orig).strip() else repr(exc.orig)
-        print(f"evpipe.query: SQL error: {reason}", file=sys.stderr)
-        return 1
     sys.stdout.write(render(frame, args.format))
     return 0
 

@@ -13,11 +13,10 @@ import duckdb
 import numpy as np
 import pandas as pd
 import pytest
-import sqlalchemy as sa
 from db_synth import PAIRS, batch, run_kwargs, two_studies
 from filelock import FileLock, Timeout
 
-from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
+from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, SQLError, Store, StoreError
 from evpipe.db.schema import metadata, view_column
 from tests.conftest import postgres_schema, readme_section
 
@@ -435,7 +434,7 @@ def test_schema_view_and_cache_work_on_postgresql():
         assert store.cached("m0", d)["design_id"].tolist() == ids
         readonly = Store(url, read_only=True)
         assert len(readonly.read_sql("SELECT * FROM designs WHERE ns > :n", {"n": 0})) == 3
-        with pytest.raises(sa.exc.DBAPIError, match="read-only"):
+        with pytest.raises(SQLError, match="read-only"):
             readonly.read_sql("WITH x AS (DELETE FROM metrics RETURNING *) SELECT * FROM x")
         assert len(store.metrics()) == len(m)
         two_studies(store)

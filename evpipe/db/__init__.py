@@ -7,7 +7,7 @@ analysis that open the database, run one query and close it again.
 import pandas as pd
 
 from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, StoreBusy, StoreError
-from evpipe.db.guard import ReadOnlyError, check_read_only
+from evpipe.db.guard import ReadOnlyError, SQLError, check_read_only
 from evpipe.db.schema import CONTRACT_PAIRS, SCHEMA_VERSION
 from evpipe.db.store import SchemaError, Store, params_json
 
@@ -17,6 +17,7 @@ __all__ = [
     "DEFAULT_URL",
     "ReadOnlyError",
     "SCHEMA_VERSION",
+    "SQLError",
     "SchemaError",
     "Store",
     "StoreBusy",

@@ -6,10 +6,17 @@ holds it). So evpipe never keeps a DuckDB file open: a *session* takes the OS fi
 or more transactions and closes the file again before releasing the lock. Every `begin()` outside
 a session is a session of one transaction. Waiting for the lock is bounded by `lock_timeout_s`.
 
-Opening a file is an ATTACH to a DuckDB instance kept in memory for the `Database` (a few ms),
-not a new instance per session (~15 ms); DETACH closes the file and releases DuckDB's own lock on
-it, so other processes can open it. Server databases (PostgreSQL) handle concurrency themselves
-and keep a normal connection pool; a session holds one pooled connection.
+A writing `Database` opens a file by an ATTACH to a DuckDB instance kept in memory for it (a few
+ms), not a new instance per session (~15 ms); DETACH closes the file and releases DuckDB's own
+lock on it, so other processes can open it. Server databases (PostgreSQL) handle concurrency
+themselves and keep a normal connection pool; a session holds one pooled connection.
+
+A read-only `Database` is read-only by its connections, whatever SQL they are given: a DuckDB file
+is opened by a DuckDB instance of its own per session, read-only, with host-file access, extension
+installs and spilling to disk off and its configuration locked (READ_ONLY_DUCKDB_CONFIG); a
+PostgreSQL connection runs every transaction READ ONLY (psycopg's `read_only`) and rolls it back,
+and a superuser's session runs as the predefined role `pg_read_all_data`, which may read every
+table but no server file.
 """
 
 import threading
@@ -21,12 +28,22 @@ from pathlib import Path
 import duckdb
 import sqlalchemy as sa
 from filelock import FileLock, Timeout
-from sqlalchemy.pool import StaticPool
+from sqlalchemy.pool import NullPool, StaticPool
 
 DEFAULT_URL = "duckdb:///runs/evpipe.duckdb"
 DEFAULT_LOCK_TIMEOUT_S = 120.0
 _RETRY_S = 0.1
 _ALIAS = "evpipe"  # catalog name of an attached DuckDB file (views bind inside their own catalog)
+
+# Settings of a read-only DuckDB connection, fixed when it opens, before any user SQL runs.
+READ_ONLY_DUCKDB_CONFIG = {
+    # no host files: read_csv/read_text/read_blob/glob, COPY, EXPORT, ATTACH, LOAD of a file
+    "enable_external_access": False,
+    "autoinstall_known_extensions": False,
+    "autoload_known_extensions": False,
+    "temp_directory": "",  # never spill to disk: a query beyond memory_limit fails instead
+    "lock_configuration": True,  # no SET, RESET or PRAGMA can change the settings above
+}
 
 
 class StoreError(RuntimeError):
@@ -58,27 +75,41 @@ class Database:
         database = self.url.database or ""
         self.in_memory = self.dialect == "duckdb" and database in ("", ":memory:")
         self.path = None
-        engine_url = self.url
         if self.dialect == "duckdb" and not self.in_memory:
             # absolute, so a later chdir (Hydra job.chdir) cannot switch to another file
             self.path = Path(database).expanduser().resolve()
             self.url = self.url.set(database=str(self.path))
-            engine_url = self.url.set(database=":memory:")  # the file is attached per session
         self._lock = (
             FileLock(f"{self.path}.lock", timeout=self.lock_timeout_s) if self.path else None
         )
         # one DuckDB connection serves every thread, so sessions of threads take turns
         self._threads = threading.RLock()
         self._session = threading.local()
-        self.engine = sa.create_engine(engine_url, **self._engine_args())
+        self.engine = self._create_engine()
 
-    def _engine_args(self) -> dict:
+    @property
+    def _attaches(self) -> bool:
+        """Whether sessions ATTACH the file to a kept in-memory instance (a writing Database)."""
+        return self.path is not None and not self.read_only
+
+    def _create_engine(self) -> sa.Engine:
+        if self.dialect == "duckdb" and self.read_only and self.path is not None:
+            # the URL's own settings may not override the read-only ones
+            config = {**self.url.query, **READ_ONLY_DUCKDB_CONFIG}
+            return sa.create_engine(
+                self.url.set(query={}),
+                poolclass=NullPool,  # closing the session's connection closes the file
+                connect_args={"read_only": True, "config": config},
+            )
         if self.dialect == "duckdb":
-            return {"poolclass": StaticPool}
+            url = self.url.set(database=":memory:") if self._attaches else self.url
+            return sa.create_engine(url, poolclass=StaticPool)
         if self.read_only and self.dialect == "postgresql":
             options = f"{self.url.query.get('options', '')} -c default_transaction_read_only=on"
-            return {"connect_args": {"options": options.strip()}}
-        return {}
+            engine = sa.create_engine(self.url, connect_args={"options": options.strip()})
+            sa.event.listen(engine, "connect", _read_only_postgresql)
+            return engine
+        return sa.create_engine(self.url)
 
     @property
     def label(self) -> str:
@@ -116,9 +147,18 @@ class Database:
     @contextmanager
     def begin(self) -> Iterator[sa.Connection]:
         """One transaction (in the current session, or a session of its own); commits unless it
-        raises."""
-        with self.session() as conn, conn.begin():
-            yield conn
+        raises. A read-only Database always rolls back, so no statement's effect on the session
+        (a SET) outlives its transaction."""
+        with self.session() as conn:
+            if not self.read_only:
+                with conn.begin():
+                    yield conn
+                return
+            transaction = conn.begin()
+            try:
+                yield conn
+            finally:
+                transaction.rollback()
 
     def dispose(self) -> None:
         self.engine.dispose()
@@ -160,11 +200,11 @@ class Database:
             try:
                 return self._open()
             except (sa.exc.DBAPIError, duckdb.Error) as exc:
-                self._give_up(_first_line(getattr(exc, "orig", exc)), deadline)
+                self._give_up(first_line(getattr(exc, "orig", exc)), deadline)
 
     def _open(self) -> sa.Connection:
         conn = self.engine.connect()
-        if self.path is not None:
+        if self._attaches:
             try:
                 self._attach(conn)
             except BaseException:
@@ -189,7 +229,7 @@ class Database:
 
     def _disconnect(self, conn: sa.Connection) -> None:
         try:
-            if self.path is not None and not conn.closed:
+            if self._attaches and not conn.closed:
                 raw = conn.connection.driver_connection
                 raw.execute("USE memory")
                 raw.execute(f"DETACH DATABASE IF EXISTS {_ALIAS}")
@@ -197,9 +237,34 @@ class Database:
             conn.close()
 
 
+_PG_LOGIN_ROLE_SQL = (  # superuser (and pg_read_all_data exists)? the search path, quoted
+    "SELECT rolsuper AND to_regrole('pg_read_all_data') IS NOT NULL, "
+    "(SELECT string_agg(quote_ident(name), ', ' ORDER BY k) "
+    "FROM unnest(current_schemas(false)) WITH ORDINALITY AS s(name, k)) "
+    "FROM pg_roles WHERE rolname = session_user"
+)
+
+
+def _read_only_postgresql(dbapi_conn, _record) -> None:
+    """Make a new psycopg connection read-only for good: psycopg starts every transaction with
+    BEGIN READ ONLY, and a superuser's session takes the role `pg_read_all_data` (reads every
+    table, may not touch server files); the schema search path stays the one of the login role.
+    A statement that resets the role is undone by the rollback that ends each transaction."""
+    dbapi_conn.read_only = True
+    with dbapi_conn.cursor() as cur:
+        cur.execute(_PG_LOGIN_ROLE_SQL)
+        drop_privileges, search_path = cur.fetchone() or (False, None)
+        if drop_privileges:
+            if search_path:
+                cur.execute(f"SET search_path TO {search_path}")
+            cur.execute("SET ROLE pg_read_all_data")
+    dbapi_conn.commit()
+
+
 def _literal(text: str) -> str:
     return "'" + text.replace("'", "''") + "'"
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name if it has none)."""
     return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

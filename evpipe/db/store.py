@@ -5,7 +5,6 @@ import json
 import logging
 import math
 import os
-import re
 import secrets
 import socket
 import subprocess
@@ -20,8 +19,14 @@ import sqlalchemy as sa
 from evpipe import __version__
 from evpipe.contract import MODES
 from evpipe.db import schema as s
-from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Database, StoreError
-from evpipe.db.guard import check_read_only
+from evpipe.db.engine import (
+    DEFAULT_LOCK_TIMEOUT_S,
+    DEFAULT_URL,
+    Database,
+    StoreError,
+    first_line,
+)
+from evpipe.db.guard import SQLError, check_read_only, run_statement
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +36,6 @@ _REQUIRED_DESIGN_COLUMNS = ("ns", "np", "emf", "rg", "model_hash", "status", "ba
 _OPTIONAL_DESIGN_COLUMNS = ("failure_reason", "feasible", "constraint_violation", "cached_from")
 _PG_SCHEMA_LOCK_KEY = 0x65767069  # serialises schema creation between PostgreSQL clients
 _PID_START_SLACK_S = 2.0
-_BIND = re.compile(r"(?<![:\w\\]):(\w+)(?!:)")  # SQLAlchemy text() bind syntax
 
 
 class SchemaError(StoreError):
@@ -667,16 +671,21 @@ class Store:
 
     # SQL ------------------------------------------------------------------------------------
     def read_sql(self, sql: str, params: Mapping | None = None) -> pd.DataFrame:
-        """Run one SQL statement and return its rows. `params` bind `:name` placeholders.
+        """Rows of one SQL statement. Without `params` the SQL goes to the driver as written;
+        `params` bind `:name` placeholders (SQLAlchemy `text()`). Raises SQLError when the
+        database refuses or fails it.
 
-        On a read-only Store only a single SELECT query is accepted (ReadOnlyError otherwise).
+        On a read-only Store only a single SELECT query is accepted (ReadOnlyError otherwise),
+        and the connection refuses any write whatever it is given.
         """
         if self.read_only:
             check_read_only(sql)
         with self.db.begin() as conn:
-            if params is None:  # literal SQL: keep `:word` as written instead of a bind
-                sql = _BIND.sub(r"\\:\1", sql)
-            result = conn.execute(sa.text(sql), dict(params or {}))
-            if not result.returns_rows:
-                return pd.DataFrame()
-            return _frame(result)
+            if not params:
+                columns, rows = run_statement(conn, sql)
+                return pd.DataFrame(rows, columns=columns)
+            try:
+                result = conn.execute(sa.text(sql), dict(params))
+            except sa.exc.DBAPIError as exc:
+                raise SQLError(first_line(exc.orig)) from None
+            return _frame(result) if result.returns_rows else pd.DataFrame()
