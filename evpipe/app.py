@@ -16,19 +16,16 @@ from omegaconf import DictConfig, OmegaConf
 from tabulate import tabulate
 
 import evpipe
-from evpipe.components.base import ConfigError
-from evpipe.contract import MODES
-from evpipe.db import Store, StoreError
-from evpipe.decision import DecisionError, validate_rules
+from evpipe.db import Store
+from evpipe.decision import validate_rules
+from evpipe.errors import ConfigError, EvpipeError
 from evpipe.evaluate import Evaluator
 from evpipe.problem import Problem
-from evpipe.runinfo import run_record
-from evpipe.scenarios.cycles import CycleError
+from evpipe.registry import Registry
+from evpipe.runinfo import output_dir, recorded_run
 
 #: The config tree ships inside the package (a checkout and a wheel alike).
 CONF_DIR = Path(__file__).resolve().parent / "conf"
-#: Errors in the user's input or environment: shown as one line, exit status 2.
-USER_ERRORS = (ConfigError, CycleError, DecisionError, StoreError)
 
 
 def design_points(cfg: DictConfig) -> tuple[pd.DataFrame, list[str]]:
@@ -68,43 +65,17 @@ def write_outputs(wide: pd.DataFrame, labels: list[str], out_dir: Path) -> None:
 def run_simulate(cfg: DictConfig, store, out_dir: Path) -> str:
     """Evaluate the design points, store them, write the contract CSVs and print a table."""
     X, labels = design_points(cfg)
-    run_id = store.start_run(**run_record(cfg))
-    try:
+    with recorded_run(store, cfg) as run_id:
         with Evaluator(cfg, store, run_id, variables=list(X.columns)) as evaluator:
             wide = evaluator(X)
-    except KeyboardInterrupt:
-        store.finish_run(run_id, "interrupted")
-        raise
-    except BaseException:
-        store.finish_run(run_id, "failed")
-        raise
-    store.finish_run(run_id, "finished")
     write_outputs(wide, labels, out_dir)
     print(f"run {run_id} ({cfg.name}): {len(wide)} designs -> {out_dir}")
     print(summary_table(wide, labels))
     return run_id
 
 
-def run(cfg: DictConfig) -> str:
-    """Validate everything, then dispatch on `mode`. Returns the run_id."""
-    if cfg.mode not in MODES:
-        raise ConfigError(f"mode={cfg.mode!r}: must be one of {', '.join(MODES)}")
-    evpipe.validate(cfg)
-    Problem.from_cfg(cfg)
-    if cfg.mode == "optimize" and cfg.report:
-        validate_rules(cfg)
-    store = Store.from_config(cfg.db)
-    out_dir = Path(_output_dir())
-    if cfg.mode == "simulate":
-        return run_simulate(cfg, store, out_dir)
-    if cfg.mode == "calibrate":
-        from evpipe import calibrate
-
-        return calibrate.main(cfg, store)
-    if cfg.mode == "reproduce":
-        from evpipe import reproduce
-
-        return reproduce.main(cfg, store)
+def run_optimize(cfg: DictConfig, store, out_dir: Path) -> str:
+    """Run (or resume) the study, then its decision rules and report when `report` is true."""
     from evpipe import optimize
 
     run_id = optimize.main(cfg, store)
@@ -116,10 +87,23 @@ def run(cfg: DictConfig) -> str:
     return run_id
 
 
-def _output_dir() -> str:
-    from hydra.core.hydra_config import HydraConfig
+#: mode -> runner(cfg, store, out_dir) -> run_id; a mode's module is imported when it runs
+RUNNERS = Registry("mode")
+RUNNERS.register("simulate", run_simulate)
+RUNNERS.register("optimize", run_optimize)
+RUNNERS.register("calibrate", "evpipe.calibrate:main")
+RUNNERS.register("reproduce", "evpipe.reproduce:main")
 
-    return HydraConfig.get().runtime.output_dir if HydraConfig.initialized() else "."
+
+def run(cfg: DictConfig) -> str:
+    """Validate everything, then run the runner of `mode`. Returns the run_id."""
+    runner = RUNNERS.lookup(cfg.mode)
+    evpipe.validate(cfg)
+    Problem.from_cfg(cfg)
+    if cfg.mode == "optimize" and cfg.report:
+        validate_rules(cfg)
+    store = Store.from_config(cfg.db)
+    return runner(cfg, store, output_dir() or Path("."))
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
@@ -127,10 +111,9 @@ def main(cfg: DictConfig) -> None:
     """Hydra entry point: one-line errors for bad input, exit status 2."""
     try:
         run(cfg)
-    except USER_ERRORS as exc:
+    except EvpipeError as exc:
         print(f"evpipe: error: {exc}", file=sys.stderr)
         sys.exit(2)
-    except KeyboardInterrupt:
-        print("evpipe: interrupted; the run is stored as 'interrupted' (resume=<run_id>)",
-              file=sys.stderr)
+    except KeyboardInterrupt:  # the run's status is logged where it is stored (recorded_run)
+        print("evpipe: interrupted", file=sys.stderr)
         sys.exit(130)

@@ -25,7 +25,9 @@ from scipy.optimize import least_squares
 from tabulate import tabulate
 
 from evpipe.components import COMPONENTS
-from evpipe.components.base import ConfigError, numeric_fields
+from evpipe.components.base import numeric_fields
+from evpipe.errors import ConfigError
+from evpipe.runinfo import recorded_run
 from evpipe.sim.api import scenarios
 from evpipe.sim.params import ALIASES
 
@@ -265,13 +267,12 @@ def write_options(cfg: DictConfig, cal: Calibration, fitted: Fit, run_id: str) -
 
 
 def main(cfg: DictConfig, store, out_dir: Path | str | None = None) -> str:
-    """Run the calibration as a stored run; write the options and the residual table."""
+    """Run the calibration as a stored run; write the options, and the residual table into
+    `out_dir` when given."""
     from evpipe.evaluate import Evaluator
-    from evpipe.runinfo import run_record
 
     cal = Calibration.from_cfg(cfg)
-    run_id = store.start_run(**run_record(cfg))
-    try:
+    with recorded_run(store, cfg) as run_id:
         variables = [*ALIASES, *(p.path for p in cal.parameters)]
         evaluator = Evaluator(cfg, store, run_id, variables=variables)
         fitted = fit(cal, lambda designs, k: evaluator(designs, generation=k))
@@ -279,24 +280,13 @@ def main(cfg: DictConfig, store, out_dir: Path | str | None = None) -> str:
             {"rule": RULE, "design_id": int(i), "rank": k + 1}
             for k, i in enumerate(fitted.wide["design_id"])])
         written = write_options(cfg, cal, fitted, run_id)
-    except BaseException:
-        store.finish_run(run_id, "failed")
-        raise
-    store.finish_run(run_id, "finished")
     table = cal.table(fitted.wide)
     text = tabulate(table, headers="keys", showindex=False, floatfmt=".4g")
-    out = Path(out_dir) if out_dir is not None else _output_dir()
-    if out is not None:
-        table.to_csv(out / "residuals.csv", index=False)
+    if out_dir is not None:
+        table.to_csv(Path(out_dir) / "residuals.csv", index=False)
     fitted_text = ", ".join(f"{p.path}={v:.5g}" for p, v in
                             zip(cal.parameters, fitted.values, strict=True))
     print(f"run {run_id} ({cfg.name}): {fitted.n_evaluations} evaluations, cost "
           f"{fitted.cost:.4g} ({fitted.message})\nfitted: {fitted_text}\n{text}")
     print("wrote " + ", ".join(str(p) for p in written))
     return run_id
-
-
-def _output_dir() -> Path | None:
-    from hydra.core.hydra_config import HydraConfig
-
-    return Path(HydraConfig.get().runtime.output_dir) if HydraConfig.initialized() else None

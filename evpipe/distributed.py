@@ -25,8 +25,8 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
-from evpipe.components.base import ConfigError
-from evpipe.evaluate import STATUS_COLUMNS
+from evpipe.backends import chunks, combine, positive, simulate_status
+from evpipe.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -43,22 +43,7 @@ def simulate_chunk(token: str, config: dict, designs: pd.DataFrame):
         _worker_configs.clear()
         _worker_configs[token] = entry
     cfg, model_hash = entry
-    res = evpipe.simulate(cfg, designs)
-    return model_hash, res.designs[STATUS_COLUMNS], res.metrics
-
-
-def _positive(ev: DictConfig, key: str, kind=int) -> int | float:
-    """`evaluator.<key>` as a number > 0 (an integer for kind=int), else a one-line error."""
-    value = ev.get(key)
-    try:
-        number = kind(value)
-        valid = number > 0 and (kind is float or number == float(value))
-    except (TypeError, ValueError):
-        valid = False
-    if not valid:
-        what = "an integer >= 1" if kind is int else "a number > 0"
-        raise ConfigError(f"evaluator.{key}: must be {what}, got {value!r}")
-    return number
+    return model_hash, *simulate_status(cfg, designs)
 
 
 class DaskBackend:
@@ -67,9 +52,9 @@ class DaskBackend:
     def __init__(self, cfg: DictConfig):
         ev = cfg.evaluator
         self.address = str(ev.get("address") or "")
-        self.n_workers = _positive(ev, "n_workers")
-        self.chunk_size = _positive(ev, "chunk_size")
-        self.timeout_s = _positive(ev, "timeout_s", float)
+        self.n_workers = positive(ev, "n_workers")
+        self.chunk_size = positive(ev, "chunk_size")
+        self.timeout_s = positive(ev, "timeout_s", float)
         self.config = OmegaConf.to_container(cfg, resolve=True)
         text = json.dumps(self.config, sort_keys=True, default=str)
         self.token = hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -82,23 +67,18 @@ class DaskBackend:
         client = self._connect()
         threads = max(sum(client.nthreads().values()), 1)
         size = min(self.chunk_size, max(math.ceil(len(designs) / threads), 1))
-        starts = range(0, len(designs), size)
-        futures = [
-            client.submit(simulate_chunk, self.token, self.config,
-                          designs.iloc[s : s + size].reset_index(drop=True), pure=False)
-            for s in starts
-        ]
-        parts, metrics = [], []
-        for start, (model_hash, status, long) in zip(starts, client.gather(futures), strict=True):
+        starts, parts = chunks(designs, size)
+        futures = [client.submit(simulate_chunk, self.token, self.config, part, pure=False)
+                   for part in parts]
+        results = client.gather(futures)
+        for model_hash, _, _ in results:
             if model_hash != self.model_hash:
                 raise ConfigError(
                     f"evaluator=dask: a worker simulates another model (model_hash "
                     f"{model_hash}, driver {self.model_hash}); install the driver's evpipe "
                     "version on every worker"
                 )
-            parts.append(status)
-            metrics.append(long.assign(row=long["row"] + start))
-        return pd.concat(parts, ignore_index=True), pd.concat(metrics, ignore_index=True)
+        return combine(starts, ((status, long) for _, status, long in results))
 
     def _connect(self):
         """The client, connecting (or starting the LocalCluster) on first use."""

@@ -22,62 +22,13 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
-from evpipe.components.base import ConfigError
+from evpipe.backends import STATUS_COLUMNS, Backend, close_backend, make_backend
 from evpipe.contract import ALIASES
 from evpipe.db.store import design_keys
+from evpipe.errors import ConfigError
 from evpipe.problem import Problem
 
 log = logging.getLogger(__name__)
-
-STATUS_COLUMNS = ["status", "failure_reason", "battery_mass_kg"]
-# backend(designs) -> (per-design status frame in row order, long metrics with positional `row`)
-Backend = Callable[[pd.DataFrame], tuple[pd.DataFrame, pd.DataFrame]]
-
-
-def serial_backend(cfg: DictConfig) -> Backend:
-    """Simulate in this process, `cfg.evaluator.chunk_size` designs per evpipe.simulate call."""
-    chunk = int(cfg.evaluator.chunk_size)
-    if chunk < 1:
-        raise ConfigError(f"evaluator.chunk_size: must be >= 1, got {chunk}")
-
-    def run(designs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
-        parts, metrics = [], []
-        for start in range(0, len(designs), chunk):
-            res = evpipe.simulate(cfg, designs.iloc[start : start + chunk].reset_index(drop=True))
-            parts.append(res.designs[STATUS_COLUMNS])
-            metrics.append(res.metrics.assign(row=res.metrics["row"] + start))
-        return pd.concat(parts, ignore_index=True), pd.concat(metrics, ignore_index=True)
-
-    return run
-
-
-def dask_backend(cfg: DictConfig) -> Backend:
-    """Simulate on a Dask cluster (evpipe.distributed, imported only when chosen)."""
-    from evpipe.distributed import DaskBackend
-
-    return DaskBackend(cfg)
-
-
-def close_backend(backend: Backend) -> None:
-    """Release what a backend holds (the dask one: its client and LocalCluster)."""
-    close = getattr(backend, "close", None)
-    if close is not None:
-        close()
-
-
-BACKENDS: dict[str, Callable[[DictConfig], Backend]] = {
-    "serial": serial_backend,
-    "dask": dask_backend,
-}
-
-
-def make_backend(cfg: DictConfig) -> Backend:
-    """The simulation backend named by `cfg.evaluator.kind`."""
-    kind = cfg.evaluator.get("kind")
-    if kind not in BACKENDS:
-        raise ConfigError(f"evaluator.kind: unknown {kind!r}; allowed: {sorted(BACKENDS)}")
-    return BACKENDS[kind](cfg)
-
 
 def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     """Long metrics (row, scenario, metric, value) to n rows of sorted `<scenario>.<metric>`."""

@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from evpipe.components.base import ConfigError
 from evpipe.contract import ALIASES, PER_DESIGN
+from evpipe.errors import ConfigError
 from evpipe.sim.api import scenarios
 
 INVALID_CV = 1e6  # violation of a failed design: finite and far above any real violation

@@ -27,8 +27,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from tabulate import tabulate
 
 import evpipe
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
 from evpipe.problem import Problem
+from evpipe.runinfo import recorded_run
 from evpipe.scenarios import cycles
 
 log = logging.getLogger(__name__)
@@ -629,16 +630,13 @@ def pareto_front(store, run_id: str) -> pd.DataFrame:
     return designs.merge(wide, on="design_id", how="left").reset_index(drop=True)
 
 
-def main(cfg: DictConfig, store) -> str:
+def main(cfg: DictConfig, store, out_dir: Path | None = None) -> str:
     """Run everything, write the report, return the run_id of the paper-designs run."""
     from evpipe.evaluate import Evaluator
-    from evpipe.runinfo import run_record
 
     designs = named_designs(cfg)
     problem = Problem.from_cfg(cfg)
-    record = {**run_record(cfg), "mode": "simulate"}
-    run_id = store.start_run(**record)
-    try:
+    with recorded_run(store, cfg, mode="simulate") as run_id:
         X = pd.DataFrame(list(designs.values()))
         wide = Evaluator(cfg, store, run_id, problem)(X).set_index(pd.Index(list(designs)))
         traces = evpipe.simulate(cfg, X, traces=True).traces
@@ -654,10 +652,6 @@ def main(cfg: DictConfig, store) -> str:
         out.mkdir(parents=True, exist_ok=True)
         figs = figures(out, traces, front, wide, paper)
         write(out, table, figs, run_id, study_id)
-    except BaseException:
-        store.finish_run(run_id, "failed")
-        raise
-    store.finish_run(run_id, "finished")
     print(tabulate(table.drop(columns="reason"), headers="keys", showindex=False))
     print(f"report: {out / 'report.md'}")
     return run_id

@@ -1,14 +1,23 @@
-"""What a run records about itself: experiment, seed, full config and Hydra overrides.
+"""A run: what it records about itself, where it writes, and its lifecycle in the store.
 
-The store adds the evpipe version, git commit, host and pid (`evpipe.db.Store.start_run`).
+`run_record(cfg)` is what a run records (experiment, mode, seed, full config, Hydra overrides);
+the store adds the evpipe version, git commit, host and pid (`evpipe.db.Store.start_run`).
+`recorded_run(store, cfg)` is the one lifecycle every mode uses: it starts (or resumes) the run
+and finishes it as `finished`, `interrupted` (Ctrl-C) or `failed` (any other exception), saying
+so in the log with the same words the database records.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
 
 
 def _hydra_job() -> dict:
@@ -43,3 +52,38 @@ def run_record(cfg: DictConfig) -> dict:
         "config_hash": hashlib.sha256(text.encode()).hexdigest()[:16],
         **_hydra_job(),
     }
+
+
+def output_dir() -> Path | None:
+    """The running Hydra job's output directory (None outside Hydra)."""
+    out = _hydra_job()["output_dir"]
+    return None if out is None else Path(out)
+
+
+@contextmanager
+def recorded_run(store, cfg: DictConfig, *, mode: str | None = None,
+                 resume: str | None = None) -> Iterator[str]:
+    """Start a run of `cfg` (recorded under `mode`, default `cfg.mode`), or resume the stored
+    run `resume`; yield its run_id and store how it ended: `finished` when the block completes,
+    `interrupted` on KeyboardInterrupt (the exception propagates) and `failed` on any other
+    exception (it propagates too)."""
+    if resume is None:
+        record = run_record(cfg)
+        if mode is not None:
+            record["mode"] = mode
+        run_id, mode = store.start_run(**record), record["mode"]
+    else:
+        store.resume_run(resume)
+        run_id, mode = resume, mode or cfg.mode
+    try:
+        yield run_id
+    except KeyboardInterrupt:
+        store.finish_run(run_id, "interrupted")
+        hint = f"; continue it with resume={run_id}" if mode == "optimize" else ""
+        log.warning("run %s (%s) stored as 'interrupted'%s", run_id, mode, hint)
+        raise
+    except BaseException as exc:
+        store.finish_run(run_id, "failed")
+        log.error("run %s (%s) stored as 'failed': %s", run_id, mode, exc)
+        raise
+    store.finish_run(run_id, "finished")

@@ -188,7 +188,7 @@ def test_empty_candidate_set_gives_one_line_message():
 def test_declaration_errors_are_one_line():
     df = paper_front()
     bad = [
-        ({"kind": "magic"}, "kind='magic'; allowed: extreme"),
+        ({"kind": "magic"}, "kind: unknown 'magic'; allowed: extreme"),
         ({"kind": "knee", "weights": {}}, "unknown parameter for kind knee"),
         ({"kind": "knee", "top": 0}, "top=0"),
         ({"kind": "weighted_sum", "weights": {"rg": -1}}, "must be finite, >= 0"),

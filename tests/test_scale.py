@@ -20,10 +20,11 @@ import pytest
 from conftest import compose_cfg, postgres_schema
 
 from evpipe import optimize
+from evpipe.backends import make_backend, serial_backend
 from evpipe.components.base import ConfigError
 from evpipe.db import Store
 from evpipe.distributed import DaskBackend
-from evpipe.evaluate import Evaluator, make_backend, serial_backend
+from evpipe.evaluate import Evaluator
 from evpipe.report import write_report
 from evpipe.report.__main__ import main as report_main
 

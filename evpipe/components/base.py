@@ -7,9 +7,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-
-class ConfigError(ValueError):
-    """A configuration value is out of range or unknown; the message is one line."""
+from evpipe.errors import ConfigError
 
 
 def param(default: float, low: float, high: float, unit: str, doc: str, integer: bool = False):

@@ -6,10 +6,11 @@ analysis that open the database, run one query and close it again.
 
 import pandas as pd
 
-from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, StoreBusy, StoreError
-from evpipe.db.guard import ReadOnlyError, check_read_only
+from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL
+from evpipe.db.guard import check_read_only
 from evpipe.db.schema import CONTRACT_PAIRS, SCHEMA_VERSION
-from evpipe.db.store import SchemaError, Store, params_json
+from evpipe.db.store import Store, params_json
+from evpipe.errors import ReadOnlyError, SchemaError, StoreBusy, StoreError
 
 __all__ = [
     "CONTRACT_PAIRS",

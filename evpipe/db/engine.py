@@ -23,18 +23,12 @@ import sqlalchemy as sa
 from filelock import FileLock, Timeout
 from sqlalchemy.pool import StaticPool
 
+from evpipe.errors import StoreBusy, StoreError
+
 DEFAULT_URL = "duckdb:///runs/evpipe.duckdb"
 DEFAULT_LOCK_TIMEOUT_S = 120.0
 _RETRY_S = 0.1
 _ALIAS = "evpipe"  # catalog name of an attached DuckDB file (views bind inside their own catalog)
-
-
-class StoreError(RuntimeError):
-    """A results-database problem the user can act on (message is one line)."""
-
-
-class StoreBusy(StoreError):
-    """The database stayed locked by another process for longer than the lock timeout."""
 
 
 def normalize_url(url_or_path: str) -> str:

@@ -11,14 +11,10 @@ import re
 
 import duckdb
 
-from evpipe.db.engine import StoreError
+from evpipe.errors import ReadOnlyError
 
 _QUERY_START = re.compile(r"^\s*\(*\s*(select|with|values|table)\b", re.IGNORECASE)
 _COMMENT = re.compile(r"--[^\n]*|/\*.*?\*/", re.DOTALL)
-
-
-class ReadOnlyError(StoreError):
-    """The statement would (or might) write."""
 
 
 def check_read_only(sql: str) -> None:

@@ -20,8 +20,9 @@ import sqlalchemy as sa
 from evpipe import __version__
 from evpipe.contract import MODES
 from evpipe.db import schema as s
-from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Database, StoreError
+from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Database
 from evpipe.db.guard import check_read_only
+from evpipe.errors import SchemaError, StoreError
 
 log = logging.getLogger(__name__)
 
@@ -32,10 +33,6 @@ _OPTIONAL_DESIGN_COLUMNS = ("failure_reason", "feasible", "constraint_violation"
 _PG_SCHEMA_LOCK_KEY = 0x65767069  # serialises schema creation between PostgreSQL clients
 _PID_START_SLACK_S = 2.0
 _BIND = re.compile(r"(?<![:\w\\]):(\w+)(?!:)")  # SQLAlchemy text() bind syntax
-
-
-class SchemaError(StoreError):
-    """The database was written with another schema version (or is not an evpipe database)."""
 
 
 def utc_now() -> dt.datetime:

@@ -6,7 +6,6 @@ Rules are pure functions over a wide DataFrame (one row per design, a `design_id
 
 from evpipe.decision.filters import apply_filters, parse_filter
 from evpipe.decision.objectives import (
-    DecisionError,
     NoCandidates,
     Objective,
     objective_key,
@@ -23,6 +22,7 @@ from evpipe.decision.rules import (
     weighted_sum,
 )
 from evpipe.decision.select import candidates, declared_rules, run_rule, select, validate_rules
+from evpipe.errors import DecisionError
 
 __all__ = [
     "KINDS",

@@ -8,7 +8,7 @@ from collections.abc import Iterable
 
 import pandas as pd
 
-from evpipe.decision.objectives import DecisionError
+from evpipe.errors import DecisionError
 
 OPS = {">=": operator.ge, "<=": operator.le, ">": operator.gt, "<": operator.lt,
        "==": operator.eq, "!=": operator.ne}

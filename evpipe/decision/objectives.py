@@ -8,13 +8,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from evpipe.errors import DecisionError
+
 SENSES = ("min", "max")
 #: Scores closer than this count as a tie (then the tie-break applies).
 SCORE_TIE = 1e-12
-
-
-class DecisionError(ValueError):
-    """A decision rule or filter is declared wrongly; the message is one line."""
 
 
 class NoCandidates(LookupError):

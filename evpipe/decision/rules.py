@@ -14,7 +14,6 @@ import numpy as np
 import pandas as pd
 
 from evpipe.decision.objectives import (
-    DecisionError,
     NoCandidates,
     Objective,
     check_sense,
@@ -25,8 +24,14 @@ from evpipe.decision.objectives import (
     numbers,
     ranked,
 )
+from evpipe.errors import DecisionError
+from evpipe.registry import Registry
+
+#: rule kinds available to `conf/decision/<rule>.yaml` (`kind: ...`)
+KINDS = Registry("decision.<rule>.kind", DecisionError)
 
 
+@KINDS.register("extreme")
 def extreme(cands: pd.DataFrame, objectives: Sequence[Objective], key: str, sense: str = "min"):
     """Best value of one key (score = that value); `key` need not be an objective."""
     f = minimised(cands, objectives)
@@ -59,6 +64,7 @@ def _weights(objectives: Sequence[Objective], weights: Mapping | None, where: st
     return w / w.sum()
 
 
+@KINDS.register("weighted_sum")
 def weighted_sum(
     cands: pd.DataFrame, objectives: Sequence[Objective], weights: Mapping | None = None
 ):
@@ -68,6 +74,7 @@ def weighted_sum(
     return ranked(cands, f, score, score)
 
 
+@KINDS.register("topsis")
 def topsis(
     cands: pd.DataFrame, objectives: Sequence[Objective], weights: Mapping | None = None
 ):
@@ -84,6 +91,7 @@ def topsis(
     return ranked(cands, f, -closeness, closeness)
 
 
+@KINDS.register("knee")
 def knee(cands: pd.DataFrame, objectives: Sequence[Objective]):
     """Largest distance below the hyperplane through the individual best designs (Das 1999),
     in normalised objectives (score = that distance). When those designs do not span a plane
@@ -142,6 +150,7 @@ def _column_values(cands: pd.DataFrame):
     return values
 
 
+@KINDS.register("lexicographic")
 def lexicographic(cands: pd.DataFrame, objectives: Sequence[Objective], order: Sequence[Mapping]):
     """Objectives in priority order, each with a tolerance: at every level keep the designs
     within max(abs_tol, rel_tol * |best|) of the best, then take the best on the levels in order.
@@ -160,12 +169,3 @@ def lexicographic(cands: pd.DataFrame, objectives: Sequence[Objective], order: S
     by_id = cands.set_index("design_id")[levels[0][0]]
     return pd.DataFrame({"design_id": picks, "score": by_id.loc[picks].to_numpy(dtype=float)})
 
-
-#: rule kinds available to `conf/decision/<rule>.yaml` (`kind: ...`).
-KINDS = {
-    "extreme": extreme,
-    "knee": knee,
-    "weighted_sum": weighted_sum,
-    "topsis": topsis,
-    "lexicographic": lexicographic,
-}

@@ -10,8 +10,9 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 from evpipe.decision.filters import apply_filters, parse_filter
-from evpipe.decision.objectives import DecisionError, NoCandidates, Objective, parse_objectives
+from evpipe.decision.objectives import NoCandidates, Objective, parse_objectives
 from evpipe.decision.rules import KINDS
+from evpipe.errors import DecisionError
 
 log = logging.getLogger(__name__)
 
@@ -46,9 +47,7 @@ def candidates(wide: pd.DataFrame, objectives: Sequence[Objective], filters=()) 
 def _params(name: str, spec: Mapping) -> tuple:
     """(rule function, its parameters, top, filters) of one declared rule, validated."""
     kind = spec.get("kind")
-    if kind not in KINDS:
-        raise DecisionError(f"decision.{name}.kind={kind!r}; allowed: {', '.join(KINDS)}")
-    func = KINDS[kind]
+    func = KINDS.lookup(kind, f"decision.{name}.kind")
     allowed = list(inspect.signature(func).parameters)[2:]
     params = {k: v for k, v in spec.items() if k not in COMMON}
     unknown = sorted(set(params) - set(allowed))

@@ -18,13 +18,14 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
-from evpipe.components.base import ConfigError
-from evpipe.evaluate import Evaluator, close_backend, make_backend
+from evpipe.backends import close_backend, make_backend
+from evpipe.errors import ConfigError
+from evpipe.evaluate import Evaluator
 from evpipe.optimize.algorithms import EVProblem, count_setting, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
 from evpipe.problem import Problem
-from evpipe.runinfo import run_record
+from evpipe.runinfo import recorded_run
 
 log = logging.getLogger(__name__)
 
@@ -42,32 +43,22 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
     problem = Problem.from_cfg(cfg)
     every = count_setting(cfg.optimizer, "checkpoint_every")
     fingerprint = _fingerprint(cfg, evpipe.model_hash(cfg, problem.names))
-    backend = make_backend(cfg)
-    if cfg.get("resume"):
-        run_id = _resolve_resume(cfg, store)
-        state = _load_state(cfg, run_id, fingerprint)
-        store.resume_run(run_id)
+    resume = _resolve_resume(cfg, store) if cfg.get("resume") else None
+    if resume:
+        state = _load_state(cfg, resume, fingerprint)
     else:
         state = _new_state(cfg, problem, fingerprint)
-        run_id = store.start_run(**run_record(cfg))
+    backend = make_backend(cfg)
     try:
-        evaluator = Evaluator(cfg, store, run_id, problem, backend)
-        stored = _stored_generations(store, run_id)
-        state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
-        run_generations(state, problem, store, run_id, checkpoint_path(cfg, run_id),
-                        stored["stats"], callback, checkpoint_every=every)
-        _finish(state, problem, store, run_id)
-    except KeyboardInterrupt:
-        log.warning("run %s interrupted; continue it with resume=%s", run_id, run_id)
-        store.finish_run(run_id, "interrupted")
-        raise
-    except Exception as exc:
-        log.error("run %s failed: %s", run_id, exc)
-        store.finish_run(run_id, "failed")
-        raise
+        with recorded_run(store, cfg, mode="optimize", resume=resume) as run_id:
+            evaluator = Evaluator(cfg, store, run_id, problem, backend)
+            stored = _stored_generations(store, run_id)
+            state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
+            run_generations(state, problem, store, run_id, checkpoint_path(cfg, run_id),
+                            stored["stats"], callback, checkpoint_every=every)
+            _finish(state, problem, store, run_id)
     finally:
         close_backend(backend)
-    store.finish_run(run_id, "finished")
     checkpoint_path(cfg, run_id).unlink(missing_ok=True)  # a finished run cannot be resumed
     return run_id
 

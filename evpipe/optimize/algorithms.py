@@ -1,7 +1,8 @@
 """pymoo side of a study: the vectorised Problem, the integer repair and the algorithms.
 
-`make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (nsga2, nsga3,
-ctaea, random, grid) and returns it with the number of generations it runs.
+`make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (a builder of
+`ALGORITHMS`: nsga2, nsga3, ctaea, random, grid) and returns it with the number of generations
+it runs.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ from pymoo.operators.sampling.rnd import FloatRandomSampling
 from pymoo.util.optimum import filter_optimum
 from pymoo.util.ref_dirs import get_reference_directions
 
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
 from evpipe.problem import Problem
+from evpipe.registry import Registry
 
 MAX_GRID_POINTS = 1_000_000
 # batch(X, generation, after_store) -> wide results, one row per row of X; after_store(wide)
@@ -154,41 +156,50 @@ def count_setting(opt: DictConfig, key: str, minimum: int = 1) -> int:
     return value
 
 
+#: optimizer.kind -> builder(opt, problem, repair) -> (algorithm, n_gen)
+ALGORITHMS = Registry("optimizer.kind")
+
+
 def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
     """The pymoo algorithm of `optimizer.kind`, seeded with `optimizer.seed`, and its n_gen."""
-    kind = opt.get("kind")
+    build = ALGORITHMS.lookup(opt.get("kind"))
     repair = IntegerRepair([i for i, v in enumerate(problem.variables) if v.type == "int"])
-    common = {"seed": int(opt.seed)}
-    if kind == "nsga2":
-        algorithm = NSGA2(
-            pop_size=count_setting(opt, "pop_size", 2),
-            repair=repair,
-            eliminate_duplicates=bool(opt.eliminate_duplicates),
-            **_operators(opt),
-            **common,
-        )
-    elif kind == "nsga3":
-        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
-        algorithm = NSGA3(
-            ref_dirs=ref_dirs,
-            pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
-            repair=repair,
-            eliminate_duplicates=bool(opt.eliminate_duplicates),
-            **_operators(opt),
-            **common,
-        )
-    elif kind == "ctaea":
-        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
-        algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), **common)
-    elif kind == "random":
-        algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, **common)
-    elif kind == "grid":
-        points = grid_points(problem, opt.levels)
-        batch = count_setting(opt, "batch_size")
-        return GridSearch(points, batch, **common), math.ceil(len(points) / batch)
-    else:
-        raise ConfigError(
-            f"optimizer.kind: unknown {kind!r}; allowed: ['nsga2', 'nsga3', 'ctaea', 'random', "
-            "'grid']"
-        )
+    return build(opt, problem, repair)
+
+
+@ALGORITHMS.register("nsga2")
+def _nsga2(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    algorithm = NSGA2(pop_size=count_setting(opt, "pop_size", 2), repair=repair,
+                      eliminate_duplicates=bool(opt.eliminate_duplicates), **_operators(opt),
+                      seed=int(opt.seed))
     return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("nsga3")
+def _nsga3(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+    algorithm = NSGA3(ref_dirs=ref_dirs,
+                      pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
+                      repair=repair, eliminate_duplicates=bool(opt.eliminate_duplicates),
+                      **_operators(opt), seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("ctaea")
+def _ctaea(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+    algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("random")
+def _random(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("grid")
+def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    points = grid_points(problem, opt.levels)
+    batch = count_setting(opt, "batch_size")
+    return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)

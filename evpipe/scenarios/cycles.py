@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from evpipe.errors import CycleError
+
 KMH_PER_MPS = 3.6
 
 CYCLE_NAMES = ("nedc", "wltc3b", "udds", "hwfet", "us06")
@@ -82,10 +84,6 @@ EUDC_SEGMENTS: tuple[tuple[int, float], ...] = (
 )
 
 NEDC_SEGMENTS: tuple[tuple[int, float], ...] = ECE15_SEGMENTS * 4 + EUDC_SEGMENTS
-
-
-class CycleError(ValueError):
-    """A driving cycle that cannot be used; the message is one line naming the source."""
 
 
 @dataclass(frozen=True)
