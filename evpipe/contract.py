@@ -29,6 +29,8 @@ ALIASES = {
     "emf": "motor.emf_nm_per_a",
     "rg": "transmission.gear_ratio",
 }
+#: the aliases that count cells (whole numbers); the others are real numbers
+INTEGER_ALIASES = ("ns", "np")
 #: per-design quantities (no scenario prefix)
 PER_DESIGN = ("battery_mass_kg", *ALIASES)
 #: run modes the command line dispatches (the database records all but `reproduce`, which

@@ -6,6 +6,11 @@ cached and every `<scenario>.<metric>`. Designs already in the database with the
 and model_hash are read back instead of simulated; duplicates inside a batch are simulated once.
 Every row of X is stored (reused ones with `cached_from`), so each evaluation of a run is a row.
 
+The two halves can be called apart: `evaluate(X)` simulates (no database write) and returns a
+`Batch`; `write(batch, generation)` stores it in one transaction, inside the caller's database
+session if one is open (a study stores a generation and its statistics in one session). Without a
+store, an Evaluator only simulates (no cache, nothing written).
+
 The cache is looked up in memory: an Evaluator reads the keys stored under its model_hash once,
 at its first lookup, and adds every batch it writes. A design that another process stores after
 that read is simulated again (with the same numbers) instead of reused.
@@ -15,7 +20,7 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -23,12 +28,13 @@ from omegaconf import DictConfig, OmegaConf
 
 import evpipe
 from evpipe.backends import STATUS_COLUMNS, Backend, close_backend, make_backend
-from evpipe.contract import ALIASES
-from evpipe.db.store import design_keys
+from evpipe.contract import ALIASES, INTEGER_ALIASES
+from evpipe.db.identity import CacheIndex, design_keys, key_tuples
 from evpipe.errors import ConfigError
 from evpipe.problem import Problem
 
 log = logging.getLogger(__name__)
+
 
 def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     """Long metrics (row, scenario, metric, value) to n rows of sorted `<scenario>.<metric>`."""
@@ -39,6 +45,30 @@ def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     table = np.full((n, len(names)), np.nan)
     table[metrics["row"].to_numpy("int64"), codes] = metrics["value"].to_numpy("float64")
     return pd.DataFrame(table, columns=list(names))
+
+
+#: the wide columns between the variables and the metrics
+_OUTCOME = (*STATUS_COLUMNS, "feasible", "constraint_violation", "cached")
+
+
+@dataclass
+class Batch:
+    """Evaluated rows of X: their wide results, with design_id once `stored`.
+
+    `cached_from` is the design each row reuses (NA: simulated), `keys` their cache keys (None
+    without the cache) and `metric_columns` the `<scenario>.<metric>` columns of `wide`.
+    """
+
+    wide: pd.DataFrame
+    metric_columns: list[str]
+    cached_from: pd.Series | None = None
+    keys: list[tuple] | None = None
+    stored: bool = False
+
+    @classmethod
+    def of_stored(cls, wide: pd.DataFrame) -> Batch:
+        """A batch read back from the database (nothing left to store)."""
+        return cls(wide, [], stored=True)
 
 
 class Evaluator:
@@ -53,8 +83,8 @@ class Evaluator:
     def __init__(
         self,
         cfg: DictConfig,
-        store,
-        run_id: str,
+        store=None,
+        run_id: str | None = None,
         problem: Problem | None = None,
         backend: Backend | None = None,
         variables: list[str] | None = None,
@@ -63,17 +93,17 @@ class Evaluator:
         self.problem = problem or Problem.from_cfg(cfg)
         self.variables = list(variables) if variables is not None else self.problem.names
         declared_int = {v.name for v in self.problem.variables if v.type == "int"}
-        self.int_variables = [v for v in self.variables if v in declared_int | {"ns", "np"}]
+        self.int_variables = [v for v in self.variables if v in declared_int | {*INTEGER_ALIASES}]
         self.dotted = [v for v in self.variables if v not in ALIASES]
         self.model_hash = evpipe.model_hash(cfg, list(dict.fromkeys([*self.variables, *ALIASES])))
-        self.use_cache = bool(cfg.db.get("cache", True))
+        self.use_cache = store is not None and bool(cfg.db.get("cache", True))
         self.backend = backend or make_backend(cfg)
         self.fixed = {
             alias: OmegaConf.select(cfg, path)
             for alias, path in ALIASES.items()
             if alias not in self.variables
         }
-        self._index: dict[tuple, tuple[int, bool]] | None = None  # cache key -> (design_id, ok)
+        self._index: CacheIndex | None = None  # read from the store at the first lookup
 
     def close(self) -> None:
         """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
@@ -85,59 +115,50 @@ class Evaluator:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def __call__(
-        self,
-        X: pd.DataFrame,
-        generation: int | None = None,
-        after_store: Callable[[pd.DataFrame], None] | None = None,
-    ) -> pd.DataFrame:
-        """Evaluate, store in one transaction and return the wide results of the rows of X.
+    def __call__(self, X: pd.DataFrame, generation: int | None = None) -> pd.DataFrame:
+        """Evaluate and store the rows of X (one transaction); their wide results."""
+        return self.write(self.evaluate(X), generation)
 
-        `after_store(wide)` runs in the same database session right after the write (a study
-        records its generation there, so that a generation opens the database file once).
-        """
+    def evaluate(self, X: pd.DataFrame) -> Batch:
+        """Simulate the distinct rows of X the cache lacks and read back the others (nothing is
+        written); the simulation holds no database lock."""
         X = self.designs(X)
         first, inverse = unique_rows(X)
         unique = X.iloc[first].reset_index(drop=True)
         keys = self._cache_keys(X) if self.use_cache else None
         hits = self._cache_hits(None if keys is None else [keys[i] for i in first], len(unique))
-        simulated = self._simulate(unique, hits)
-        with self.store.session():  # read-back, write and after_store: one open of the file
-            results = self._combine(hits, simulated)
-            wide = self._wide(X, results.iloc[inverse], hits.iloc[inverse])
-            metric_columns = [c for c in results.columns if c not in STATUS_COLUMNS]
-            wide = self._write(wide, metric_columns, generation, keys)
-            if after_store is not None:
-                after_store(wide)
+        results = self._combine(hits, self._simulate(unique, hits))
+        cached_from = hits.iloc[inverse].reset_index(drop=True)
+        wide = self._wide(X, results.iloc[inverse], cached_from)
         if len(unique) < len(X):
-            log.info(
-                "%d of %d designs are duplicates in this batch: simulated once",
-                len(X) - len(unique),
-                len(X),
-            )
-        log.info("reused %d of %d from cache", int(hits.notna().sum()), len(unique))
+            log.debug("%d of %d designs are duplicates in this batch: simulated once",
+                      len(X) - len(unique), len(X))
+        log.debug("reused %d of %d from cache", int(hits.notna().sum()), len(unique))
+        metric_columns = [c for c in results.columns if c not in STATUS_COLUMNS]
+        return Batch(wide, metric_columns, cached_from, keys)
+
+    def write(self, batch: Batch, generation: int | None = None) -> pd.DataFrame:
+        """Store a batch in one transaction (unless it is stored already) and remember its cache
+        keys; its wide rows with their new design_ids."""
+        if batch.stored:
+            return batch.wide
+        stored = self._store_frame(batch.wide, batch.cached_from)
+        ids = self.store.write_designs(self.run_id, stored,
+                                       _long_metrics(batch.wide[batch.metric_columns]),
+                                       generation=generation)
+        if self._index is not None:
+            self._index.add(batch.keys, ids, stored["status"])
+        wide = batch.wide.copy()
+        wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
+        batch.wide, batch.stored = wide, True
         return wide
 
     def _wide(self, X: pd.DataFrame, results: pd.DataFrame, cached_from: pd.Series):
-        """Rows of X with their results, fixed aliases, feasibility and cache origin."""
+        """Rows of X with their results, fixed aliases, feasibility and whether reused."""
         wide = pd.concat([X, results.reset_index(drop=True)], axis=1).assign(**self.fixed)
         wide["constraint_violation"] = self.problem.violation(wide)
         wide["feasible"] = self.problem.satisfied(wide["constraint_violation"])
-        wide["cached_from"] = cached_from.reset_index(drop=True)
-        return wide
-
-    def _write(self, wide: pd.DataFrame, metric_columns: list[str], generation,
-               keys: list[tuple] | None) -> pd.DataFrame:
-        """Store the batch (one transaction), remember its cache `keys` (one per row); the
-        ordered wide rows."""
-        stored = self._store_frame(wide)
-        ids = self.store.write_designs(
-            self.run_id, stored, _long_metrics(wide[metric_columns]), generation=generation
-        )
-        if self._index is not None:
-            self._remember(keys, ids, stored["status"])
-        wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
-        wide["cached"] = wide.pop("cached_from").notna()
+        wide["cached"] = cached_from.notna().to_numpy()
         return self._order(wide)
 
     def designs(self, X: pd.DataFrame) -> pd.DataFrame:
@@ -154,15 +175,12 @@ class Evaluator:
     def stored(self, generation: int) -> pd.DataFrame | None:
         """The wide rows already stored for this run and generation (None if there are none)."""
         with self.store.session():
-            designs = self.store.read_sql(
-                "SELECT design_id, ns, np, emf, rg, params_json, feasible, constraint_violation, "
-                "cached_from FROM designs WHERE run_id = :run_id AND generation = :gen "
-                "ORDER BY design_id",
-                {"run_id": self.run_id, "gen": int(generation)},
-            )
+            designs = self.store.designs(self.run_id, generation=generation)
             if designs.empty:
                 return None
             back = self._read_back(designs["design_id"].tolist())
+        designs = designs[["design_id", *ALIASES, "params_json", "feasible",
+                           "constraint_violation", "cached_from"]]
         params = [json.loads(p or "{}") for p in designs.pop("params_json")]
         for name in self.dotted:
             designs[name] = [p[name] for p in params]
@@ -174,7 +192,7 @@ class Evaluator:
 
     def _cache_keys(self, X: pd.DataFrame) -> list[tuple]:
         """The cache key of each row of X (designs with the fixed aliases)."""
-        return _key_tuples(design_keys(self._keys(X.assign(**self.fixed))))
+        return key_tuples(design_keys(self._keys(X.assign(**self.fixed))))
 
     def _cache_hits(self, keys: list[tuple] | None, n: int) -> pd.Series:
         """design_id of the stored design to reuse for each of the n unique designs with these
@@ -182,10 +200,8 @@ class Evaluator:
         if keys is None:
             return pd.Series(pd.NA, index=range(n), dtype="Int64")
         if self._index is None:
-            self._index = {}
-            stored = self.store.cache_index(self.model_hash)
-            self._remember(_key_tuples(stored), stored["design_id"], stored["status"])
-        return pd.Series([self._index.get(k, (None,))[0] for k in keys], dtype="Int64")
+            self._index = self.store.cache_index(self.model_hash)
+        return pd.Series(self._index.lookup(keys), dtype="Int64")
 
     def _simulate(self, unique: pd.DataFrame, hits: pd.Series) -> pd.DataFrame | None:
         """Status and metrics of the unique designs the cache lacks, on their positions in
@@ -209,24 +225,10 @@ class Evaluator:
             parts.append(simulated)
         return _normalise(pd.concat(parts).sort_index())
 
-    def _remember(self, keys: list[tuple], design_ids, statuses: pd.Series) -> None:
-        """Add stored designs (their cache keys, ids and statuses) to the in-memory cache
-        index, keeping the store's preference: an ok design over a failed one, then the
-        oldest."""
-        ok = (statuses == "ok").tolist()
-        for key, design_id, good in zip(keys, design_ids, ok, strict=True):
-            known = self._index.get(key)
-            if known is None or (good and not known[1]):
-                self._index[key] = (int(design_id), good)
-
     def _read_back(self, ids: list[int]) -> pd.DataFrame:
         """Stored status and metrics of design ids, as wide rows in the order of ids."""
-        id_list = ", ".join(str(int(i)) for i in ids)
         with self.store.session():
-            designs = self.store.read_sql(
-                f"SELECT design_id, {', '.join(STATUS_COLUMNS)} FROM designs "
-                f"WHERE design_id IN ({id_list})"
-            )
+            designs = self.store.designs(design_ids=ids)[["design_id", *STATUS_COLUMNS]]
             metrics = self.store.metrics_for(ids)
         designs = designs.set_index("design_id").loc[ids].reset_index(drop=True)
         position = {int(d): i for i, d in enumerate(ids)}
@@ -243,19 +245,19 @@ class Evaluator:
         )
         return keys
 
-    def _store_frame(self, wide: pd.DataFrame) -> pd.DataFrame:
+    def _store_frame(self, wide: pd.DataFrame, cached_from: pd.Series) -> pd.DataFrame:
         """The designs frame Store.write_designs expects (dotted variables go to params)."""
         frame = self._keys(wide)
         for column in (*STATUS_COLUMNS, "feasible", "constraint_violation"):
             frame[column] = wide[column]
         frame["model_hash"] = self.model_hash
-        frame["cached_from"] = wide["cached_from"]
+        frame["cached_from"] = cached_from.to_numpy()
         return frame
 
     def _order(self, wide: pd.DataFrame) -> pd.DataFrame:
         """Columns in a fixed order: ids, variables, status, feasibility, sorted metrics."""
-        head = ["design_id", *dict.fromkeys([*self.variables, *ALIASES])]
-        head += [*STATUS_COLUMNS, "feasible", "constraint_violation", "cached"]
+        head = ["design_id", *dict.fromkeys([*self.variables, *ALIASES]), *_OUTCOME]
+        head = [c for c in head if c in wide.columns]  # design_id: once stored
         return wide[head + sorted(c for c in wide.columns if c not in head)]
 
 
@@ -295,12 +297,6 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
             "value": values.ravel(),
         }
     )
-
-
-def _key_tuples(keys: pd.DataFrame) -> list[tuple]:
-    """The cache key (ns, np, emf, rg, params_json) of each row, as Python values."""
-    return list(zip(*(keys[c].tolist() for c in ("ns", "np", "emf", "rg", "params_json")),
-                    strict=True))
 
 
 def _plain(value):

@@ -18,6 +18,7 @@ from db_synth import PAIRS, batch, run_kwargs, two_studies
 from filelock import FileLock, Timeout
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
+from evpipe.db.identity import design_keys, key_tuples
 from evpipe.db.schema import metadata, view_column
 from tests.conftest import postgres_schema, readme_section
 
@@ -226,20 +227,22 @@ def test_wide_metrics_and_view_agree_with_long_metrics(store):
 
 
 # cache ------------------------------------------------------------------------------------------
+def _cached(store: Store, model_hash: str, frame: pd.DataFrame) -> list:
+    """The design_id the cache reuses for each row of a designs frame (None: never stored)."""
+    return store.cache_index(model_hash).lookup(key_tuples(design_keys(frame)))
+
+
 def test_cache_finds_identical_designs_under_the_same_model_only(store):
     run_id = store.start_run(**run_kwargs())
     d, m = batch(5, model_hash="mA")
     ids = store.write_designs(run_id, d, m)
     query = pd.concat([d.iloc[[3, 0]], batch(1, seed=9, offset=50, model_hash="mA")[0]])
-    query.index = [10, 11, 12]
-    hit = store.cached("mA", query)
-    assert list(hit.index) == [10, 11, 12]
-    assert hit["design_id"].tolist()[:2] == [ids[3], ids[0]] and pd.isna(hit["design_id"].iloc[2])
-    assert store.cached("mB", d)["design_id"].isna().all()
+    assert _cached(store, "mA", query) == [ids[3], ids[0], None]
+    assert _cached(store, "mB", d) == [None] * 5
     moved = d.assign(emf=np.nextafter(d["emf"].to_numpy(), 1.0))
-    assert store.cached("mA", moved)["design_id"].isna().all()
+    assert _cached(store, "mA", moved) == [None] * 5
     with_params = d.assign(params=[{"vehicle.mass_kg": 1500.0}] * 5)
-    assert store.cached("mA", with_params)["design_id"].isna().all()
+    assert _cached(store, "mA", with_params) == [None] * 5
 
 
 def test_cache_matches_params_and_prefers_ok_then_lowest_id(store):
@@ -251,19 +254,17 @@ def test_cache_matches_params_and_prefers_ok_then_lowest_id(store):
     [ok_id] = store.write_designs(run_id, d, m)
     [later_id] = store.write_designs(run_id, d.assign(cached_from=ok_id), m)
     reordered = d.assign(params=[{"cell.capacity_ah": 20.0, "vehicle.mass_kg": 1500.0}])
-    hit = store.cached("m0", reordered)
-    assert hit["design_id"].tolist() == [ok_id] and hit["status"].tolist() == ["ok"]
+    assert _cached(store, "m0", reordered) == [ok_id]
+    assert store.designs(design_ids=[ok_id])["status"].tolist() == ["ok"]
     assert failed_id < ok_id < later_id
-    only_failed = store.cached("m0", d.assign(params=None))
-    assert only_failed["design_id"].isna().all()
+    assert _cached(store, "m0", d.assign(params=None)) == [None]
 
 
 def test_cached_metrics_read_back_identical(store):
     run_id = store.start_run(**run_kwargs())
     d, m = batch(4)
     ids = store.write_designs(run_id, d, m)
-    hit = store.cached("m0", d)
-    back = store.metrics_for(hit["design_id"])
+    back = store.metrics_for(_cached(store, "m0", d))
     original = m.assign(design_id=[ids[r] for r in m["row"]]).drop(columns="row")
     key = ["design_id", "scenario", "metric"]
     pd.testing.assert_frame_equal(
@@ -432,7 +433,7 @@ def test_schema_view_and_cache_work_on_postgresql():
         assert view["design_id"].tolist() == ids
         for r, sc, metric, value in m.itertuples(index=False):
             assert view.loc[r, view_column(sc, metric)] == value
-        assert store.cached("m0", d)["design_id"].tolist() == ids
+        assert _cached(store, "m0", d) == ids
         readonly = Store(url, read_only=True)
         assert len(readonly.read_sql("SELECT * FROM designs WHERE ns > :n", {"n": 0})) == 3
         with pytest.raises(sa.exc.DBAPIError, match="read-only"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import subprocess
@@ -19,7 +20,7 @@ from pymoo.problems import get_problem
 import evpipe
 import evpipe.optimize.study as study_module
 from evpipe.db import Store
-from evpipe.evaluate import Evaluator, unique_rows
+from evpipe.evaluate import Batch, Evaluator, unique_rows
 from evpipe.optimize import main
 from evpipe.optimize.algorithms import EVProblem, IntegerRepair, make_algorithm
 from evpipe.optimize.study import (
@@ -101,7 +102,7 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
             "rg": [6.0, 6.1, 8.0, 6.0],
         }
     )
-    caplog.set_level(logging.INFO, logger="evpipe.evaluate")
+    caplog.set_level(logging.DEBUG, logger="evpipe.evaluate")
     first = ev(X, generation=1)
     assert simulated["rows"] == 3  # the duplicate row is simulated once
     assert "1 of 4 designs are duplicates" in caplog.text
@@ -216,21 +217,23 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     problem = Problem(variables, (Objective("zdt.f1", "min"), Objective("zdt.f2", "min")))
     ids = iter(range(1_000_000))
 
-    def batch(X, generation, after_store):
-        F = zdt.evaluate(X.to_numpy())
-        wide = X.assign(
-            design_id=[next(ids) for _ in range(len(X))],
-            status="ok",
-            cached=False,
-            feasible=True,
-            constraint_violation=0.0,
-            **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]},
-        )
-        after_store(wide)
-        return wide
+    class ZDTEvaluator:
+        """Evaluates ZDT1 instead of simulating; `write` numbers the rows like a store."""
+
+        def evaluate(self, X):
+            F = zdt.evaluate(X.to_numpy())
+            wide = X.assign(status="ok", cached=False, feasible=True, constraint_violation=0.0,
+                            **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]})
+            return Batch(wide, ["zdt.f1", "zdt.f2"])
+
+        def write(self, batch, generation):
+            return batch.wide.assign(design_id=[next(ids) for _ in range(len(batch.wide))])
 
     class Generations:
         rows = []
+
+        def session(self):
+            return contextlib.nullcontext(self)
 
         def write_generation(self, *row):
             self.rows.append(row)
@@ -239,10 +242,9 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     opt.merge_with({"seed": 1, "pop_size": 40, "n_gen": 60})
     algorithm, n_gen = make_algorithm(opt, problem)
     algorithm.setup(EVProblem(problem), termination=("n_gen", n_gen))
-    algorithm.problem.batch = batch
     state = StudyState("zdt", algorithm, n_gen)
     store = Generations()
-    run_generations(state, problem, store, "zdt", tmp_path / "zdt.pkl", set())
+    run_generations(state, problem, ZDTEvaluator(), store, "zdt", tmp_path / "zdt.pkl")
     hv = HV(ref_point=np.array([1.1, 1.1]))
     assert hv(problem.objectives(state.archive)) >= 0.95 * hv(zdt.pareto_front())
     assert len(store.rows) == 60 and state.n_evals == 40 * 60
@@ -291,7 +293,7 @@ def test_progress_bar_is_quiet_in_ci(monkeypatch):
 def test_small_study_stores_every_evaluation_and_feasible_pareto(tmp_path, capsys, caplog):
     cfg = _cfg(tmp_path, "optimizer.pop_size=20", "optimizer.n_gen=10")
     store = Store(cfg.db.url)
-    caplog.set_level(logging.INFO, logger="evpipe.optimize")
+    caplog.set_level(logging.DEBUG, logger="evpipe.optimize")
     run_id = main(cfg, store)
     assert store.run(run_id)["status"] == "finished"
     gens = store.read_sql(

@@ -8,8 +8,9 @@ import pandas as pd
 
 from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL
 from evpipe.db.guard import check_read_only
+from evpipe.db.identity import params_json
 from evpipe.db.schema import CONTRACT_PAIRS, SCHEMA_VERSION
-from evpipe.db.store import Store, params_json
+from evpipe.db.store import Store
 from evpipe.errors import ReadOnlyError, SchemaError, StoreBusy, StoreError
 
 __all__ = [

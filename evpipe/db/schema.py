@@ -7,7 +7,7 @@ schema is never reflected (reflection breaks with duckdb-engine on SQLAlchemy >=
 
 import sqlalchemy as sa
 
-from evpipe.contract import CONTRACT_PAIRS
+from evpipe.contract import ALIASES, CONTRACT_PAIRS, INTEGER_ALIASES
 
 SCHEMA_VERSION = 1
 
@@ -60,10 +60,8 @@ designs = sa.Table(
     sa.Column("design_id", sa.BigInteger, design_id_seq, primary_key=True),
     sa.Column("run_id", sa.Text, nullable=False),
     sa.Column("generation", sa.Integer),
-    sa.Column("ns", sa.Integer, nullable=False),
-    sa.Column("np", sa.Integer, nullable=False),
-    sa.Column("emf", sa.Double, nullable=False),
-    sa.Column("rg", sa.Double, nullable=False),
+    *(sa.Column(a, sa.Integer if a in INTEGER_ALIASES else sa.Double, nullable=False)
+      for a in ALIASES),
     sa.Column("params_json", sa.Text, nullable=False),
     sa.Column("model_hash", sa.Text, nullable=False),
     sa.Column("status", sa.Text, nullable=False),

@@ -18,16 +18,16 @@ import pandas as pd
 import sqlalchemy as sa
 
 from evpipe import __version__
-from evpipe.contract import MODES
+from evpipe.contract import ALIASES, INTEGER_ALIASES, MODES
 from evpipe.db import schema as s
 from evpipe.db.engine import DEFAULT_LOCK_TIMEOUT_S, DEFAULT_URL, Database
 from evpipe.db.guard import check_read_only
+from evpipe.db.identity import DESIGN_KEYS, CacheIndex, design_keys, key_tuples
 from evpipe.errors import SchemaError, StoreError
 
 log = logging.getLogger(__name__)
 
-DESIGN_KEYS = ("ns", "np", "emf", "rg", "params_json")
-_REQUIRED_DESIGN_COLUMNS = ("ns", "np", "emf", "rg", "model_hash", "status", "battery_mass_kg")
+_REQUIRED_DESIGN_COLUMNS = (*ALIASES, "model_hash", "status", "battery_mass_kg")
 # besides `params` (dict of the other varied parameters, read by design_keys)
 _OPTIONAL_DESIGN_COLUMNS = ("failure_reason", "feasible", "constraint_violation", "cached_from")
 _PG_SCHEMA_LOCK_KEY = 0x65767069  # serialises schema creation between PostgreSQL clients
@@ -43,21 +43,6 @@ def utc_now() -> dt.datetime:
 def new_run_id() -> str:
     """'YYYYmmdd-HHMMSS-xxxxxx': UTC start time plus 24 random bits, sortable by time."""
     return f"{utc_now():%Y%m%d-%H%M%S}-{secrets.token_hex(3)}"
-
-
-def params_json(params) -> str:
-    """Canonical JSON of the non-alias design variables (sorted keys), '{}' when there are none.
-
-    Canonical so that the evaluation cache can compare it as text.
-    """
-    if params is None or (isinstance(params, float) and math.isnan(params)):
-        return "{}"
-    if isinstance(params, str):
-        params = json.loads(params)
-    if not isinstance(params, Mapping):
-        raise ValueError(f"designs.params must be a dict of dotted path -> value, got {params!r}")
-    clean = {str(k): v.item() if isinstance(v, np.generic) else v for k, v in params.items()}
-    return json.dumps(clean, sort_keys=True, separators=(",", ":"))
 
 
 def _git_commit() -> str | None:
@@ -107,16 +92,6 @@ def _records(frame: pd.DataFrame) -> list[dict]:
     return obj.where(frame.notna(), None).to_dict("records")
 
 
-def _integers(values: pd.Series, name: str) -> pd.Series:
-    if isinstance(values.dtype, np.dtype) and values.dtype.kind in "iu":
-        return values.astype("int64")  # already whole numbers (the evaluator's case)
-    numeric = pd.to_numeric(values, errors="coerce")
-    bad = numeric.isna() | (numeric != numeric.round())
-    if bad.any():
-        raise ValueError(f"designs.{name} must be whole numbers, got {values[bad].iloc[0]!r}")
-    return numeric.astype("int64")
-
-
 def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> None:
     """Insert a DataFrame inside the open transaction; DuckDB reads it directly (much faster)."""
     columns = [c.name for c in table.columns if c.name in frame.columns]
@@ -127,26 +102,6 @@ def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> N
     names = ", ".join(columns)
     conn.connection.driver_connection.execute(
         f"INSERT INTO {table.name} ({names}) SELECT {names} FROM _evpipe_rows"
-    )
-
-
-def design_keys(frame: pd.DataFrame) -> pd.DataFrame:
-    """The cache key columns (ns, np, emf, rg, params_json) of a designs/variables frame."""
-    missing = [c for c in ("ns", "np", "emf", "rg") if c not in frame.columns]
-    if missing:
-        raise ValueError(f"designs frame lacks column(s) {missing}; needs ns, np, emf, rg")
-    params = frame["params"] if "params" in frame.columns else pd.Series(None, index=frame.index)
-    return pd.DataFrame(
-        {
-            "ns": _integers(frame["ns"], "ns"),
-            "np": _integers(frame["np"], "np"),
-            "emf": pd.to_numeric(frame["emf"]).astype("float64"),
-            "rg": pd.to_numeric(frame["rg"]).astype("float64"),
-            "params_json": pd.Series(
-                [params_json(p) for p in params], index=frame.index, dtype=object
-            ),
-        },
-        index=frame.index,
     )
 
 
@@ -167,10 +122,7 @@ def _frame(result: sa.CursorResult, dtypes: Mapping[str, str] | None = None) -> 
 _DESIGN_DTYPES = {
     "design_id": "int64",
     "generation": "Int64",
-    "ns": "int64",
-    "np": "int64",
-    "emf": "float64",
-    "rg": "float64",
+    **{a: "int64" if a in INTEGER_ALIASES else "float64" for a in ALIASES},
     "battery_mass_kg": "float64",
     "feasible": "boolean",
     "constraint_violation": "float64",
@@ -481,57 +433,16 @@ class Store:
             raise StoreError(f"unknown run_id {run_id!r}: call start_run first")
         self._known_runs.add(run_id)
 
-    def cached(self, model_hash: str, variables_df: pd.DataFrame) -> pd.DataFrame:
-        """Earlier evaluations of the same designs under the same model, for the cache.
-
-        Matches ns, np, emf, rg, params_json (from a `params` column) and model_hash exactly.
-        Returns a frame on variables_df's index with design_id (Int64, NA when never evaluated),
-        status, failure_reason and battery_mass_kg; an ok match wins over a failed one, then the
-        lowest design_id.
-        """
-        keys = design_keys(variables_df)
-        unique = keys.drop_duplicates()
-        # Join against the candidate keys in SQL, so the cost does not grow with the database.
-        wanted = sa.values(*(sa.column(c, s.designs.c[c].type) for c in DESIGN_KEYS),
-                           name="wanted").data(
-            [(int(r.ns), int(r.np), float(r.emf), float(r.rg), r.params_json)
-             for r in unique.itertuples(index=False)])
-        cols = [
-            s.designs.c[c]
-            for c in (*DESIGN_KEYS, "design_id", "status", "failure_reason", "battery_mass_kg")
-        ]
-        match = sa.and_(*(s.designs.c[c] == wanted.c[c] for c in DESIGN_KEYS))
-        query = (
-            sa.select(*cols)
-            .select_from(s.designs.join(wanted, match))
-            .where(s.designs.c.model_hash == model_hash)
-            .order_by(sa.case((s.designs.c.status == "ok", 0), else_=1), s.designs.c.design_id)
-        )
-        with self.db.begin() as conn:
-            found = _frame(conn.execute(query), _DESIGN_DTYPES)
-        found = found.drop_duplicates(list(DESIGN_KEYS), keep="first")
-        merged = keys.reset_index(drop=True).merge(found, on=list(DESIGN_KEYS), how="left")
-        out = merged[["design_id", "status", "failure_reason", "battery_mass_kg"]].copy()
-        out["design_id"] = out["design_id"].astype("Int64")
-        out.index = variables_df.index
-        return out
-
-    def cache_index(self, model_hash: str) -> pd.DataFrame:
-        """Every stored design key under `model_hash` with the design the cache reuses for it.
-
-        Columns ns, np, emf, rg, params_json, design_id, status; one row per key, chosen as in
-        `cached` (ok over failed, then the lowest design_id). An Evaluator reads it once and
-        then looks its batches up in memory.
-        """
+    def cache_index(self, model_hash: str) -> CacheIndex:
+        """The cache index of every design stored under `model_hash` (read once by an
+        Evaluator, which then looks its batches up in memory)."""
         cols = [s.designs.c[c] for c in (*DESIGN_KEYS, "design_id", "status")]
-        query = (
-            sa.select(*cols)
-            .where(s.designs.c.model_hash == model_hash)
-            .order_by(sa.case((s.designs.c.status == "ok", 0), else_=1), s.designs.c.design_id)
-        )
+        query = sa.select(*cols).where(s.designs.c.model_hash == model_hash)
         with self.db.begin() as conn:
             found = _frame(conn.execute(query), _DESIGN_DTYPES)
-        return found.drop_duplicates(list(DESIGN_KEYS), keep="first").reset_index(drop=True)
+        index = CacheIndex()
+        index.add(key_tuples(found), found["design_id"].tolist(), found["status"].tolist())
+        return index
 
     def metrics_for(self, design_ids: Iterable[int]) -> pd.DataFrame:
         """Long metrics (design_id, scenario, metric, value) of the given designs."""
@@ -544,13 +455,34 @@ class Store:
         with self.db.begin() as conn:
             return _frame(conn.execute(query), _METRIC_DTYPES)
 
-    def designs(self, run_id: str | None = None) -> pd.DataFrame:
-        """designs rows (of one run, or all), ordered by design_id."""
+    def designs(self, run_id: str | None = None, generation: int | None = None,
+                design_ids: Iterable[int] | None = None) -> pd.DataFrame:
+        """designs rows (of one run, or all; of one generation; of given ids), by design_id."""
         query = s.designs.select().order_by(s.designs.c.design_id)
         if run_id is not None:
             query = query.where(s.designs.c.run_id == run_id)
+        if generation is not None:
+            query = query.where(s.designs.c.generation == int(generation))
+        if design_ids is not None:
+            query = query.where(s.designs.c.design_id.in_(sorted({int(i) for i in design_ids})))
         with self.db.begin() as conn:
             return _frame(conn.execute(query), _DESIGN_DTYPES)
+
+    def stored_generations(self, run_id: str) -> tuple[set[int], set[int]]:
+        """The generations of a run that have designs, and those that have statistics."""
+        found = []
+        with self.db.begin() as conn:
+            for table in (s.designs, s.generations):
+                query = sa.select(table.c.generation).where(table.c.run_id == run_id).distinct()
+                found.append({int(g) for g in conn.execute(query).scalars() if g is not None})
+        return found[0], found[1]
+
+    def pareto_ids(self, run_id: str) -> list[int]:
+        """design_ids of the run's stored Pareto set, ascending."""
+        query = (sa.select(s.pareto.c.design_id).where(s.pareto.c.run_id == run_id)
+                 .order_by(s.pareto.c.design_id))
+        with self.db.begin() as conn:
+            return [int(i) for i in conn.execute(query).scalars()]
 
     def metrics(self, run_id: str | None = None, wide: bool = False) -> pd.DataFrame:
         """Metrics in long form, or wide: one row per design, `<scenario>.<metric>` columns."""

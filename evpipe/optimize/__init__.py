@@ -15,12 +15,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
 from evpipe.backends import close_backend, make_backend
-from evpipe.errors import ConfigError
-from evpipe.evaluate import Evaluator
+from evpipe.errors import ConfigError, StoreError
+from evpipe.evaluate import Batch, Evaluator
 from evpipe.optimize.algorithms import EVProblem, count_setting, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
@@ -52,10 +53,11 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
     try:
         with recorded_run(store, cfg, mode="optimize", resume=resume) as run_id:
             evaluator = Evaluator(cfg, store, run_id, problem, backend)
-            stored = _stored_generations(store, run_id)
-            state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
-            run_generations(state, problem, store, run_id, checkpoint_path(cfg, run_id),
-                            stored["stats"], callback, checkpoint_every=every)
+            stored = store.stored_generations(run_id)
+            state.algorithm.problem.batch = _batch(evaluator, stored[0], state)
+            run_generations(state, problem, evaluator, store, run_id,
+                            checkpoint_path(cfg, run_id), stored, callback,
+                            checkpoint_every=every)
             _finish(state, problem, store, run_id)
     finally:
         close_backend(backend)
@@ -115,42 +117,22 @@ def _load_state(cfg: DictConfig, run_id: str, fingerprint: str) -> StudyState:
     return state
 
 
-def _stored_generations(store, run_id: str) -> dict[str, set[int]]:
-    """Generations of the run that already have designs / statistics in the database."""
-    params = {"run_id": run_id}
-    with store.session():
-        designs = store.read_sql(
-            "SELECT DISTINCT generation FROM designs WHERE run_id = :run_id", params
-        )
-        stats = store.read_sql(
-            "SELECT DISTINCT generation FROM generations WHERE run_id = :run_id", params
-        )
-    return {
-        "designs": {int(g) for g in designs["generation"].dropna()},
-        "stats": {int(g) for g in stats["generation"].dropna()},
-    }
-
-
-def _batch(evaluator: Evaluator, stored: set[int], done: int):
+def _batch(evaluator: Evaluator, stored: set[int], state: StudyState):
     """Evaluate a generation, or read it back when an interrupted attempt already stored it."""
+    done = state.generation
 
-    def batch(X, generation, after_store=None):
-        if generation in stored and generation > done:
-            wide = evaluator.stored(generation)
-            expected = evaluator.designs(X)
-            if not np.array_equal(
-                wide[evaluator.variables].to_numpy(float), expected.to_numpy(float)
-            ):
-                raise RuntimeError(
-                    f"generation {generation}: stored designs differ from the resumed algorithm's"
-                )
-            log.info(
-                "generation %d read back from the database (stored before the stop)", generation
+    def batch(X: pd.DataFrame) -> Batch:
+        generation = int(state.algorithm.n_iter)
+        if generation not in stored or generation <= done:
+            return evaluator.evaluate(X)
+        wide = evaluator.stored(generation)
+        expected = evaluator.designs(X)
+        if not np.array_equal(wide[evaluator.variables].to_numpy(float), expected.to_numpy(float)):
+            raise StoreError(
+                f"generation {generation}: stored designs differ from the resumed algorithm's"
             )
-            if after_store is not None:
-                after_store(wide)
-            return wide
-        return evaluator(X, generation, after_store)
+        log.info("generation %d read back from the database (stored before the stop)", generation)
+        return Batch.of_stored(wide)
 
     return batch
 

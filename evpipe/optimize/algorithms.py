@@ -28,40 +28,50 @@ from pymoo.util.optimum import filter_optimum
 from pymoo.util.ref_dirs import get_reference_directions
 
 from evpipe.errors import ConfigError
+from evpipe.evaluate import Batch, Evaluator
 from evpipe.problem import Problem
 from evpipe.registry import Registry
 
 MAX_GRID_POINTS = 1_000_000
-# batch(X, generation, after_store) -> wide results, one row per row of X; after_store(wide)
-# runs once the batch is stored (see Evaluator.__call__)
-Batch = Callable[[pd.DataFrame, int, Callable | None], pd.DataFrame]
 
 
 class EVProblem(PymooProblem):
-    """Vectorised pymoo Problem: a whole population is one `batch` call (one simulate + write).
+    """Vectorised pymoo Problem: a whole population is one `batch(X) -> Batch` call.
 
-    `batch` (which holds the database) is attached at run time and left out of checkpoints.
+    `EVProblem.from_cfg(cfg)` simulates in memory (nothing stored), for pymoo's own `minimize`;
+    a study attaches the batch function of its Evaluator at run time (left out of checkpoints).
+    `last` is the Batch of the last population (`last.wide`: its variables and metrics).
     """
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, batch: Callable[[pd.DataFrame], Batch] | None = None):
         super().__init__(
             n_var=len(problem.variables),
             n_obj=len(problem.objective_specs),
             n_ieq_constr=len(problem.constraint_names),
             xl=np.array([v.low for v in problem.variables]),
             xu=np.array([v.high for v in problem.variables]),
-            requires_kwargs=True,
             exclude_from_serialization=["batch", "last"],
         )
         self.study = problem
-        self.batch: Batch | None = None
-        self.last: pd.DataFrame | None = None
+        self.batch = batch
+        self.last: Batch | None = None
 
-    def _evaluate(self, X, out, *args, generation=None, after_store=None, **kwargs):
-        wide = self.batch(pd.DataFrame(X, columns=self.study.names), generation, after_store)
-        out["F"] = self.study.objectives(wide)
-        out["G"] = self.study.constraints(wide)
-        self.last = wide
+    @classmethod
+    def from_cfg(cls, cfg: DictConfig) -> EVProblem:
+        """The study of `cfg.problem`, each population simulated by `cfg.evaluator`'s backend."""
+        problem = Problem.from_cfg(cfg)
+        return cls(problem, Evaluator(cfg, problem=problem).evaluate)
+
+    @property
+    def repair(self) -> IntegerRepair:
+        """The repair that rounds the integer variables (give it to the algorithm)."""
+        return IntegerRepair([i for i, v in enumerate(self.study.variables) if v.type == "int"])
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        batch = self.batch(pd.DataFrame(X, columns=self.study.names))
+        out["F"] = self.study.objectives(batch.wide)
+        out["G"] = self.study.constraints(batch.wide)
+        self.last = batch
 
 
 class IntegerRepair(Repair):
@@ -163,8 +173,7 @@ ALGORITHMS = Registry("optimizer.kind")
 def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
     """The pymoo algorithm of `optimizer.kind`, seeded with `optimizer.seed`, and its n_gen."""
     build = ALGORITHMS.lookup(opt.get("kind"))
-    repair = IntegerRepair([i for i, v in enumerate(problem.variables) if v.type == "int"])
-    return build(opt, problem, repair)
+    return build(opt, problem, EVProblem(problem).repair)
 
 
 @ALGORITHMS.register("nsga2")

@@ -1,8 +1,9 @@
 """The generation loop of a study: batched evaluation, archive, hypervolume, checkpoint.
 
-One generation: ask the algorithm, evaluate the population in one batch (stored in one
-transaction), update the archive of non-dominated feasible designs and store the generation's
-statistics (in the batch's database session), tell the algorithm. The checkpoint (dill) holds the
+One generation: ask the algorithm, evaluate the population in one batch (simulated, nothing
+written yet), tell the algorithm. Telling calls the algorithm's pymoo callback, `StudyRecorder`,
+which stores the batch and the generation's statistics in one database session and updates the
+archive of non-dominated feasible designs and its hypervolume. The checkpoint (dill) holds the
 whole `StudyState`, including the algorithm and its random generator; it is written before the
 first generation and after every `checkpoint_every`-th one. A resumed study continues from it and
 replays the generations stored after it from the database (nothing is simulated or stored twice),
@@ -15,18 +16,21 @@ import logging
 import os
 import pickle
 import sys
+import time
 from collections.abc import Callable
+from contextlib import closing
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 
 import dill
 import numpy as np
 import pandas as pd
 from pymoo.core.algorithm import Algorithm
+from pymoo.core.callback import Callback
 from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
@@ -45,6 +49,7 @@ class StudyState:
     n_gen: int
     generation: int = 0
     n_evals: int = 0
+    n_feasible: int = 0  # feasible evaluations so far
     archive: pd.DataFrame | None = None
     hv_ideal: np.ndarray | None = None
     hv_scale: np.ndarray | None = None
@@ -121,47 +126,105 @@ def quiet() -> bool:
     return not sys.stdout.isatty() or bool(os.environ.get("CI"))
 
 
+class StudyRecorder(Callback):
+    """pymoo callback of a study: after each generation, store its batch and its statistics
+    (one database session), then account it in the study state (archive, hypervolume).
+
+    `evaluator.write(batch, generation)` stores the batch the problem evaluated last; a
+    generation in `stored_stats` already has its statistics row. A checkpoint pickles the
+    recorder as a plain pymoo Callback (it holds the database); a resumed study attaches a new one.
+    """
+
+    def __init__(self, state: StudyState, problem: Problem, evaluator, store, run_id: str,
+                 stored_stats: set[int]):
+        super().__init__()
+        self.state, self.problem, self.evaluator = state, problem, evaluator
+        self.store, self.run_id, self.stored_stats = store, run_id, stored_stats
+
+    def notify(self, algorithm: Algorithm) -> None:
+        generation = int(algorithm.n_iter)
+        with self.store.session():
+            wide = self.evaluator.write(algorithm.problem.last, generation)
+            hv = _account(self.state, self.problem, generation, wide)
+            if generation not in self.stored_stats:
+                self.store.write_generation(self.run_id, generation, len(wide),
+                                            int((~wide["cached"]).sum()),
+                                            int(wide["feasible"].sum()), hv)
+        _log_shortfall(algorithm, generation, len(wide))
+
+    def __reduce__(self):
+        return Callback, ()
+
+
+def _account(state: StudyState, problem: Problem, generation: int, wide: pd.DataFrame):
+    """Add a stored generation to the state: counts, archive, hypervolume (returned)."""
+    state.generation = generation
+    state.n_evals += len(wide)
+    state.n_feasible += int(wide["feasible"].sum())
+    state.archive = update_archive(state.archive, wide, problem)
+    fix_normalisation(state, wide, problem)
+    state.hypervolume.append(hypervolume(state, problem))
+    return state.hypervolume[-1]
+
+
+class Progress:
+    """One progress line for a study: generation, evaluations, evaluations/s, feasible so far
+    and hypervolume. Log lines print above it (tqdm's logging redirect)."""
+
+    FORMAT = "{desc} {n_fmt}/{total_fmt} gen [{elapsed}<{remaining}]{postfix}"
+
+    def __init__(self, state: StudyState, run_id: str):
+        self.state, self.start_evals, self.start_s = state, state.n_evals, time.perf_counter()
+        self.bar = tqdm(total=state.n_gen, initial=state.generation, desc=run_id,
+                        bar_format=self.FORMAT, disable=quiet())
+
+    def update(self) -> None:
+        """Show the state after a generation."""
+        state, hv = self.state, self.state.hypervolume[-1]
+        rate = (state.n_evals - self.start_evals) / max(time.perf_counter() - self.start_s, 1e-9)
+        self.bar.set_postfix_str(f"evals {state.n_evals} ({rate:.0f}/s), feasible "
+                                 f"{state.n_feasible}, hv {'-' if hv is None else f'{hv:.4g}'}",
+                                 refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 def run_generations(
     state: StudyState,
     problem: Problem,
+    evaluator,
     store,
     run_id: str,
     checkpoint: Path,
-    stored_generations: set[int],
+    stored_generations: tuple[set[int], set[int]] = (set(), set()),
     callback: Callable[[int], None] | None = None,
     checkpoint_every: int = 1,
 ) -> StudyState:
-    """Run the remaining generations of `state`; checkpoint at the start of a new study and
-    after every `checkpoint_every`-th generation."""
+    """Run the remaining generations of `state`, evaluating with `evaluator` (its `evaluate`
+    unless the problem already has a batch function); checkpoint at the start of a new study and
+    after every `checkpoint_every`-th generation; `callback(generation)` after each one.
+    `stored_generations`: those that already have designs / statistics in the database."""
     algorithm = state.algorithm
-    bar = tqdm(
-        total=state.n_gen, initial=state.generation, unit="gen", disable=quiet(), desc=run_id
-    )
+    if algorithm.problem.batch is None:
+        algorithm.problem.batch = evaluator.evaluate
+    algorithm.callback = StudyRecorder(state, problem, evaluator, store, run_id,
+                                       stored_generations[1])
     if state.generation == 0:
         save_checkpoint(state, checkpoint)  # a stop in the first generations can be resumed
-    with bar:
+    progress = Progress(state, run_id)
+    with logging_redirect_tqdm(), closing(progress):
         while algorithm.has_next():
             pop = algorithm.ask()
             if pop is None:
                 break
             generation = int(algorithm.n_iter)
-            record = partial(_record, state, problem, generation, store, run_id,
-                             generation not in stored_generations)
-            algorithm.evaluator.eval(algorithm.problem, pop, generation=generation,
-                                     after_store=record)
-            wide = algorithm.problem.last
-            algorithm.tell(infills=pop)
-            _log_shortfall(algorithm, generation, len(wide))
-            n_feasible = int(wide["feasible"].sum())
+            algorithm.evaluator.eval(algorithm.problem, pop)
+            algorithm.tell(infills=pop)  # StudyRecorder stores and accounts the generation
             if generation % checkpoint_every == 0:
                 save_checkpoint(state, checkpoint)
-            hv = state.hypervolume[-1]
-            bar.set_postfix(
-                evals=state.n_evals,
-                feasible=f"{n_feasible}/{len(wide)}",
-                hv="-" if hv is None else f"{hv:.4g}",
-            )
-            bar.update(1)
+            progress.update()
             if callback is not None:
                 callback(generation)
     return state
@@ -171,25 +234,9 @@ def _log_shortfall(algorithm: Algorithm, generation: int, n: int) -> None:
     """Say so when a generation has fewer evaluations than the algorithm's population."""
     expected = getattr(algorithm, "pop_size" if generation == 1 else "n_offsprings", None)
     if expected and n < expected:
-        log.info(
+        log.debug(
             "generation %d: %d evaluations instead of %d (duplicate designs eliminated)",
             generation,
             n,
             expected,
         )
-
-
-def _record(state: StudyState, problem: Problem, generation: int, store, run_id: str,
-            write: bool, wide: pd.DataFrame) -> None:
-    """Account a stored generation: archive, hypervolume and (when `write`) its generations row.
-
-    Runs right after the batch is stored, in the same database session.
-    """
-    state.generation = generation
-    state.n_evals += len(wide)
-    state.archive = update_archive(state.archive, wide, problem)
-    fix_normalisation(state, wide, problem)
-    state.hypervolume.append(hypervolume(state, problem))
-    if write:
-        store.write_generation(run_id, generation, len(wide), int((~wide["cached"]).sum()),
-                               int(wide["feasible"].sum()), state.hypervolume[-1])
