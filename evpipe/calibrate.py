@@ -26,10 +26,12 @@ from tabulate import tabulate
 
 from evpipe.components import COMPONENTS
 from evpipe.components.base import numeric_fields
+from evpipe.contract import ALIASES
 from evpipe.errors import ConfigError
+from evpipe.outputs import write_stored_outputs
+from evpipe.problem import design_points
 from evpipe.runinfo import recorded_run
 from evpipe.sim.api import scenarios
-from evpipe.sim.params import ALIASES
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +86,7 @@ class Calibration:
             raise ConfigError("calibration: missing; use +experiment=paper_calibration or "
                               "+calibration=<name>")
         spec = OmegaConf.to_container(spec, resolve=True)
-        designs = _design_points(cfg)
+        designs = design_points(cfg)
         run = {s.name: s.metrics for s in scenarios(cfg)}
         params = tuple(_parameter(cfg, i, p) for i, p in enumerate(_list(spec, "parameters")))
         if len({p.path for p in params}) != len(params):
@@ -151,16 +153,6 @@ def _number(where: str, entry: dict, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
         raise ConfigError(f"{where}.{key}={value!r}: must be a number")
     return float(value)
-
-
-def _design_points(cfg: DictConfig) -> dict[str, dict]:
-    """design.points by label (the targets refer to them)."""
-    points = OmegaConf.to_container(cfg.design.points, resolve=True) or []
-    out = {}
-    for i, point in enumerate(points):
-        label = str(point.get("label", f"design_{i}"))
-        out[label] = {k: v for k, v in point.items() if k != "label"}
-    return out
 
 
 def _parameter(cfg: DictConfig, i: int, entry: dict) -> Parameter:
@@ -284,6 +276,7 @@ def main(cfg: DictConfig, store, out_dir: Path | str | None = None) -> str:
     text = tabulate(table, headers="keys", showindex=False, floatfmt=".4g")
     if out_dir is not None:
         table.to_csv(Path(out_dir) / "residuals.csv", index=False)
+        write_stored_outputs(store, run_id, out_dir)
     fitted_text = ", ".join(f"{p.path}={v:.5g}" for p, v in
                             zip(cal.parameters, fitted.values, strict=True))
     print(f"run {run_id} ({cfg.name}): {fitted.n_evaluations} evaluations, cost "

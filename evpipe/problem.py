@@ -142,6 +142,15 @@ class Problem:
         return np.asarray(violation) <= 0.0
 
 
+def design_points(cfg: DictConfig) -> dict[str, dict]:
+    """The configured design points by label (`design_<i>` when a point has none)."""
+    points = OmegaConf.to_container(cfg.design.points, resolve=True) or []
+    if not points:
+        raise ConfigError("design.points: empty; give at least one {ns, np, emf, rg} point")
+    return {str(p.pop("label", f"design_{i}")): p for i, p in enumerate(points)}
+
+
+
 def _valid(wide: pd.DataFrame, values: pd.DataFrame) -> np.ndarray:
     """Rows that simulated and have every value the problem reads finite."""
     return np.isfinite(values.to_numpy()).all(axis=1) & (wide["status"].to_numpy() == "ok")

@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+import pandas as pd
 import pytest
 
 import evpipe
@@ -133,3 +135,23 @@ def test_bad_input_on_the_command_line_is_one_line_and_exit_2(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["evpipe: error: optimizer.kind: unknown 'moead'; "
                                                 "allowed: nsga2, nsga3, ctaea, random, grid"]
+
+
+def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):
+    cfg = compose_cfg("+experiment=nedc_pareto", f"db.url=duckdb:///{tmp_path}/r.duckdb",
+                      f"optimizer.checkpoint_dir={tmp_path}/ckpt", "optimizer.pop_size=6",
+                      "optimizer.n_gen=2", "report=false")
+    store = Store(cfg.db.url)
+    run_id = app.RUNNERS.lookup("optimize")(cfg, store, tmp_path)
+    designs = pd.read_csv(tmp_path / "designs.csv")
+    stored = store.designs(run_id)
+    assert designs.columns.tolist() == ["design_id", "label", "ns", "np", "emf", "rg",
+                                        "battery_mass_kg", "status", "failure_reason"]
+    assert designs["design_id"].tolist() == stored["design_id"].tolist()
+    assert designs["label"].tolist() == [f"g{g}-{k}" for g in (1, 2) for k in range(6)]
+    np.testing.assert_array_equal(designs["emf"], stored["emf"])
+    metrics = pd.read_csv(tmp_path / "metrics.csv").dropna(subset=["value"])
+    key = ["design_id", "scenario", "metric"]
+    pd.testing.assert_frame_equal(metrics.sort_values(key).reset_index(drop=True),
+                                  store.metrics(run_id).sort_values(key).reset_index(drop=True),
+                                  check_dtype=False)

@@ -512,3 +512,27 @@ def test_grid_evaluates_the_full_factorial(tmp_path):
     assert len(designs.drop_duplicates(["ns", "np", "emf", "rg"])) == len(designs)
     assert sorted(designs["ns"].unique()) == [70, 71, 72]
     assert designs["generation"].max() == 3
+
+
+# --- pymoo's own minimize ----------------------------------------------------------------------
+
+
+def test_evproblem_runs_under_pymoos_minimize_as_documented():
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.optimize import minimize
+
+    from evpipe.optimize import EVProblem
+
+    cfg = compose_cfg("+experiment=nedc_pareto")
+    problem = EVProblem.from_cfg(cfg)  # each population is simulated in memory, nothing stored
+    res = minimize(problem, NSGA2(pop_size=20, repair=problem.repair), ("n_gen", 10), seed=1)
+    last = problem.last.wide  # the last population: variables, feasibility and every metric
+
+    assert res.X.shape[1] == 4 and np.array_equal(res.X[:, :2], np.rint(res.X[:, :2]))
+    battery_kg = res.X[:, 0] * res.X[:, 1] * cfg.cell.mass_kg  # objective 1: battery mass
+    np.testing.assert_allclose(res.F[:, 0], battery_kg)
+    np.testing.assert_allclose(res.F[:, 3], res.X[:, 3])  # objective 4: the gear ratio
+    assert (res.CV[:, 0] <= 0).all()  # the non-dominated set meets every constraint
+    assert len(last) == 20 and {"max_speed.soc_end", "acceleration.v10_kmh"} <= set(last.columns)
+    np.testing.assert_allclose(last["battery_mass_kg"], last.ns * last.np * cfg.cell.mass_kg)
+    assert "design_id" not in last.columns and not last["cached"].any()

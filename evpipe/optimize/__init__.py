@@ -30,7 +30,7 @@ from evpipe.runinfo import recorded_run
 
 log = logging.getLogger(__name__)
 
-__all__ = ["main", "checkpoint_path"]
+__all__ = ["EVProblem", "checkpoint_path", "main"]
 
 
 def checkpoint_path(cfg: DictConfig, run_id: str) -> Path:

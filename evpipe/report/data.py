@@ -17,7 +17,7 @@ from evpipe.report import sql
 
 @dataclass
 class Table:
-    """One report table: the SQL that reproduces it and its rows."""
+    """One report table: the SQL that reproduces it (empty: not from the database) and its rows."""
 
     anchor: str
     title: str

@@ -48,7 +48,8 @@ def _md_table(table: Table) -> str:
 
     out = [f"### {table.title}", "", line(head), "|" + "|".join("---" for _ in head) + "|",
            *map(line, rows)]
-    out += ["", "SQL:", "", "```sql", table.sql, "```"]
+    if table.sql:
+        out += ["", "SQL:", "", "```sql", table.sql, "```"]
     return "\n".join(out)
 
 
@@ -87,7 +88,8 @@ def _html_table(table: Table) -> str:
     head, rows = _cells(table)
     th = "".join(f"<th>{escape(c)}</th>" for c in head)
     body = "".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in r) + "</tr>" for r in rows)
-    sql = f"<details><summary>SQL</summary><pre>{escape(table.sql)}</pre></details>"
+    sql = (f"<details><summary>SQL</summary><pre>{escape(table.sql)}</pre></details>"
+           if table.sql else "")
     title = f'<h3 id="{escape(table.anchor)}">{escape(table.title)}</h3>'
     return f"{title}<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>{sql}"
 

@@ -35,6 +35,8 @@ reproduction:
     mass_reduction: [0.20, 0.005]            # optimum against default
     front_battery_mass_kg: [146.8, 198.4]    # floor checked by a Cmax x per-cell current scan
     front_soc_end: [0.71, 0.76]              # checked on the front's packs >= the mass floor
+    table2_ns: [74, 83]                      # Table 2 ranges over the front
+    table2_np: [4, 5]
     table2_peak_power_kw: [151.1, 178.4]
     table2_rg: [4.92, 7.36]
     table2_rg_tolerance: 0.25
