@@ -15,17 +15,14 @@ BENCHMARKS = [
     ["memory.py"],     # also the fast path's throughput at a batch of 100,000
     ["memory.py", "--path", "forward"],  # ... and the forward kernel's
     ["peers.py"],
-    ["study.py"],      # the NSGA-II study wall time (issue 5's benchmark), when present
-    ["abc_nedc.py"],   # one NEDC with pmsm_abc (issue 6's benchmark), when present
+    ["study.py"],      # the NSGA-II study wall time, end to end
+    ["abc_nedc.py"],   # one NEDC with motor=pmsm_abc
 ]
 
 
 def main() -> int:
     failed = []
     for script, *args in BENCHMARKS:
-        if not (HERE / script).exists():
-            print(f"== {script}: not present, skipped", flush=True)
-            continue
         print(f"== {script} {' '.join(args)}", flush=True)
         if subprocess.run([sys.executable, str(HERE / script), *args]).returncode:
             failed.append(script)

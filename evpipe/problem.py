@@ -38,10 +38,16 @@ class Variable:
 
 @dataclass(frozen=True)
 class Objective:
-    """One objective: a wide column `key` to minimise or maximise."""
+    """One objective: a wide column `key` (`<scenario>.<metric>` or a bare per-design name) to
+    minimise or maximise."""
 
     key: str
     sense: str
+
+    @property
+    def sign(self) -> float:
+        """+1 for min, -1 for max: multiplying by it turns every objective into a minimisation."""
+        return 1.0 if self.sense == "min" else -1.0
 
 
 @dataclass(frozen=True)
@@ -116,7 +122,7 @@ class Problem:
     def objectives(self, wide: pd.DataFrame) -> np.ndarray:
         """F (n x n_obj) in minimisation form; missing values become INVALID_F."""
         values = self.values(wide)
-        sign = np.array([1.0 if o.sense == "min" else -1.0 for o in self.objective_specs])
+        sign = np.array([o.sign for o in self.objective_specs])
         F = values[[o.key for o in self.objective_specs]].to_numpy() * sign
         return np.where(np.isfinite(F), F, INVALID_F)
 

@@ -91,6 +91,3 @@ class CacheIndex:
     def lookup(self, keys: Iterable[tuple]) -> list[int | None]:
         """The design_id to reuse for each key (None: never stored)."""
         return [None if (found := self._best.get(k)) is None else found[1] for k in keys]
-
-    def __len__(self) -> int:
-        return len(self._best)

@@ -3,33 +3,19 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from evpipe.errors import DecisionError
+from evpipe.problem import SENSES, Objective
 
-SENSES = ("min", "max")
 #: Scores closer than this count as a tie (then the tie-break applies).
 SCORE_TIE = 1e-12
 
 
 class NoCandidates(LookupError):
     """No design is left for a rule to choose from (one-line message, meant to be recorded)."""
-
-
-@dataclass(frozen=True)
-class Objective:
-    """One objective: a wide-column key (`<scenario>.<metric>` or a bare name) and its sense."""
-
-    key: str
-    sense: str
-
-    @property
-    def sign(self) -> float:
-        """+1 for min, -1 for max: multiplying by it turns every objective into a minimisation."""
-        return 1.0 if self.sense == "min" else -1.0
 
 
 def objective_key(entry: Mapping) -> str:
@@ -61,8 +47,8 @@ def parse_objectives(entries: Iterable) -> list[Objective]:
 def check_sense(where: str, sense: str) -> float:
     """The sign of `sense`, or a one-line error naming `where`."""
     if sense not in SENSES:
-        raise DecisionError(f"{where}: sense={sense!r}; allowed: min, max")
-    return 1.0 if sense == "min" else -1.0
+        raise DecisionError(f"{where}: sense={sense!r}; allowed: {', '.join(SENSES)}")
+    return Objective("", sense).sign
 
 
 def column(cands: pd.DataFrame, key: str, where: str) -> np.ndarray:

@@ -1,4 +1,4 @@
-# Calibration of parameters the paper does not give (issue 6), against the numbers it reports for
+# Calibration of parameters the paper does not give, against the numbers it reports for
 # its default design (80s5p, Emf 1, Rg 6) and its optimum (80s4p, Emf 0.251, Rg 6.1), the design
 # points of `design.points` (labels paper_default, paper_optimum).
 # Residual = weight * (value - target) / tolerance; the tolerances are the reproduction report's.

@@ -3,8 +3,8 @@
 # designs over NEDC, the acceleration test and the 250 s max-speed test, runs the NSGA-II study
 # (problem paper, optimizer nsga2), and writes reports/paper_reproduction/<run_id>/ with a verdict
 # per number (pass, fail, or not reproducible with evpipe's own evidence) and Figs 14-21 redrawn.
-# The numbers below are the paper's (inputs to compare with, not results); the tolerances are
-# those of issue 6.
+# The numbers below are the paper's (inputs to compare with, not results), each with the
+# tolerance of evpipe's check.
 defaults:
   - override /scenario: nedc
   - override /performance: [acceleration, max_speed]
