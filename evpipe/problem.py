@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from evpipe.components.base import ConfigError
 from evpipe.contract import ALIASES, PER_DESIGN
+from evpipe.errors import ConfigError
 from evpipe.sim.api import scenarios
 
 INVALID_CV = 1e6  # violation of a failed design: finite and far above any real violation
@@ -38,10 +38,16 @@ class Variable:
 
 @dataclass(frozen=True)
 class Objective:
-    """One objective: a wide column `key` to minimise or maximise."""
+    """One objective: a wide column `key` (`<scenario>.<metric>` or a bare per-design name) to
+    minimise or maximise."""
 
     key: str
     sense: str
+
+    @property
+    def sign(self) -> float:
+        """+1 for min, -1 for max: multiplying by it turns every objective into a minimisation."""
+        return 1.0 if self.sense == "min" else -1.0
 
 
 @dataclass(frozen=True)
@@ -116,7 +122,7 @@ class Problem:
     def objectives(self, wide: pd.DataFrame) -> np.ndarray:
         """F (n x n_obj) in minimisation form; missing values become INVALID_F."""
         values = self.values(wide)
-        sign = np.array([1.0 if o.sense == "min" else -1.0 for o in self.objective_specs])
+        sign = np.array([o.sign for o in self.objective_specs])
         F = values[[o.key for o in self.objective_specs]].to_numpy() * sign
         return np.where(np.isfinite(F), F, INVALID_F)
 
@@ -140,6 +146,15 @@ class Problem:
     def satisfied(violation) -> np.ndarray:
         """Feasibility from `violation` (for callers that already computed it)."""
         return np.asarray(violation) <= 0.0
+
+
+def design_points(cfg: DictConfig) -> dict[str, dict]:
+    """The configured design points by label (`design_<i>` when a point has none)."""
+    points = OmegaConf.to_container(cfg.design.points, resolve=True) or []
+    if not points:
+        raise ConfigError("design.points: empty; give at least one {ns, np, emf, rg} point")
+    return {str(p.pop("label", f"design_{i}")): p for i, p in enumerate(points)}
+
 
 
 def _valid(wide: pd.DataFrame, values: pd.DataFrame) -> np.ndarray:

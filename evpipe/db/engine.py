@@ -30,6 +30,8 @@ import sqlalchemy as sa
 from filelock import FileLock, Timeout
 from sqlalchemy.pool import NullPool, StaticPool
 
+from evpipe.errors import StoreBusy, StoreError
+
 DEFAULT_URL = "duckdb:///runs/evpipe.duckdb"
 DEFAULT_LOCK_TIMEOUT_S = 120.0
 _RETRY_S = 0.1
@@ -44,14 +46,6 @@ READ_ONLY_DUCKDB_CONFIG = {
     "temp_directory": "",  # never spill to disk: a query beyond memory_limit fails instead
     "lock_configuration": True,  # no SET, RESET or PRAGMA can change the settings above
 }
-
-
-class StoreError(RuntimeError):
-    """A results-database problem the user can act on (message is one line)."""
-
-
-class StoreBusy(StoreError):
-    """The database stayed locked by another process for longer than the lock timeout."""
 
 
 def normalize_url(url_or_path: str) -> str:

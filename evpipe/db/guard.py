@@ -18,18 +18,11 @@ import duckdb
 import psycopg
 import sqlalchemy as sa
 
-from evpipe.db.engine import StoreError, first_line
+from evpipe.db.engine import first_line
+from evpipe.errors import ReadOnlyError, SQLError
 
 _QUERY_START = re.compile(r"^\s*\(*\s*(select|with|values|table)\b", re.IGNORECASE)
 _COMMENT = re.compile(r"--[^\n]*|/\*.*?\*/", re.DOTALL)
-
-
-class ReadOnlyError(StoreError):
-    """The statement would (or might) write."""
-
-
-class SQLError(StoreError):
-    """The database (or its parser) refused or failed a statement; the message is its first line."""
 
 
 def check_read_only(sql: str) -> None:

@@ -15,20 +15,22 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
-from evpipe.components.base import ConfigError
-from evpipe.evaluate import Evaluator, close_backend, make_backend
+from evpipe.backends import close_backend, make_backend
+from evpipe.errors import ConfigError, StoreError
+from evpipe.evaluate import Batch, Evaluator
 from evpipe.optimize.algorithms import EVProblem, count_setting, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
 from evpipe.problem import Problem
-from evpipe.runinfo import run_record
+from evpipe.runinfo import recorded_run
 
 log = logging.getLogger(__name__)
 
-__all__ = ["main", "checkpoint_path"]
+__all__ = ["EVProblem", "checkpoint_path", "main"]
 
 
 def checkpoint_path(cfg: DictConfig, run_id: str) -> Path:
@@ -42,32 +44,23 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
     problem = Problem.from_cfg(cfg)
     every = count_setting(cfg.optimizer, "checkpoint_every")
     fingerprint = _fingerprint(cfg, evpipe.model_hash(cfg, problem.names))
-    backend = make_backend(cfg)
-    if cfg.get("resume"):
-        run_id = _resolve_resume(cfg, store)
-        state = _load_state(cfg, run_id, fingerprint)
-        store.resume_run(run_id)
+    resume = _resolve_resume(cfg, store) if cfg.get("resume") else None
+    if resume:
+        state = _load_state(cfg, resume, fingerprint)
     else:
         state = _new_state(cfg, problem, fingerprint)
-        run_id = store.start_run(**run_record(cfg))
+    backend = make_backend(cfg)
     try:
-        evaluator = Evaluator(cfg, store, run_id, problem, backend)
-        stored = _stored_generations(store, run_id)
-        state.algorithm.problem.batch = _batch(evaluator, stored["designs"], state.generation)
-        run_generations(state, problem, store, run_id, checkpoint_path(cfg, run_id),
-                        stored["stats"], callback, checkpoint_every=every)
-        _finish(state, problem, store, run_id)
-    except KeyboardInterrupt:
-        log.warning("run %s interrupted; continue it with resume=%s", run_id, run_id)
-        store.finish_run(run_id, "interrupted")
-        raise
-    except Exception as exc:
-        log.error("run %s failed: %s", run_id, exc)
-        store.finish_run(run_id, "failed")
-        raise
+        with recorded_run(store, cfg, mode="optimize", resume=resume) as run_id:
+            evaluator = Evaluator(cfg, store, run_id, problem, backend)
+            stored = store.stored_generations(run_id)
+            state.algorithm.problem.batch = _batch(evaluator, stored[0], state)
+            run_generations(state, problem, evaluator, store, run_id,
+                            checkpoint_path(cfg, run_id), stored, callback,
+                            checkpoint_every=every)
+            _finish(state, problem, store, run_id)
     finally:
         close_backend(backend)
-    store.finish_run(run_id, "finished")
     checkpoint_path(cfg, run_id).unlink(missing_ok=True)  # a finished run cannot be resumed
     return run_id
 
@@ -124,42 +117,22 @@ def _load_state(cfg: DictConfig, run_id: str, fingerprint: str) -> StudyState:
     return state
 
 
-def _stored_generations(store, run_id: str) -> dict[str, set[int]]:
-    """Generations of the run that already have designs / statistics in the database."""
-    params = {"run_id": run_id}
-    with store.session():
-        designs = store.read_sql(
-            "SELECT DISTINCT generation FROM designs WHERE run_id = :run_id", params
-        )
-        stats = store.read_sql(
-            "SELECT DISTINCT generation FROM generations WHERE run_id = :run_id", params
-        )
-    return {
-        "designs": {int(g) for g in designs["generation"].dropna()},
-        "stats": {int(g) for g in stats["generation"].dropna()},
-    }
-
-
-def _batch(evaluator: Evaluator, stored: set[int], done: int):
+def _batch(evaluator: Evaluator, stored: set[int], state: StudyState):
     """Evaluate a generation, or read it back when an interrupted attempt already stored it."""
+    done = state.generation
 
-    def batch(X, generation, after_store=None):
-        if generation in stored and generation > done:
-            wide = evaluator.stored(generation)
-            expected = evaluator.designs(X)
-            if not np.array_equal(
-                wide[evaluator.variables].to_numpy(float), expected.to_numpy(float)
-            ):
-                raise RuntimeError(
-                    f"generation {generation}: stored designs differ from the resumed algorithm's"
-                )
-            log.info(
-                "generation %d read back from the database (stored before the stop)", generation
+    def batch(X: pd.DataFrame) -> Batch:
+        generation = int(state.algorithm.n_iter)
+        if generation not in stored or generation <= done:
+            return evaluator.evaluate(X)
+        wide = evaluator.stored(generation)
+        expected = evaluator.designs(X)
+        if not np.array_equal(wide[evaluator.variables].to_numpy(float), expected.to_numpy(float)):
+            raise StoreError(
+                f"generation {generation}: stored designs differ from the resumed algorithm's"
             )
-            if after_store is not None:
-                after_store(wide)
-            return wide
-        return evaluator(X, generation, after_store)
+        log.info("generation %d read back from the database (stored before the stop)", generation)
+        return Batch.of_stored(wide)
 
     return batch
 

@@ -1,7 +1,8 @@
 """pymoo side of a study: the vectorised Problem, the integer repair and the algorithms.
 
-`make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (nsga2, nsga3,
-ctaea, random, grid) and returns it with the number of generations it runs.
+`make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (a builder of
+`ALGORITHMS`: nsga2, nsga3, ctaea, random, grid) and returns it with the number of generations
+it runs.
 """
 
 from __future__ import annotations
@@ -26,40 +27,51 @@ from pymoo.operators.sampling.rnd import FloatRandomSampling
 from pymoo.util.optimum import filter_optimum
 from pymoo.util.ref_dirs import get_reference_directions
 
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
+from evpipe.evaluate import Batch, Evaluator
 from evpipe.problem import Problem
+from evpipe.registry import Registry
 
 MAX_GRID_POINTS = 1_000_000
-# batch(X, generation, after_store) -> wide results, one row per row of X; after_store(wide)
-# runs once the batch is stored (see Evaluator.__call__)
-Batch = Callable[[pd.DataFrame, int, Callable | None], pd.DataFrame]
 
 
 class EVProblem(PymooProblem):
-    """Vectorised pymoo Problem: a whole population is one `batch` call (one simulate + write).
+    """Vectorised pymoo Problem: a whole population is one `batch(X) -> Batch` call.
 
-    `batch` (which holds the database) is attached at run time and left out of checkpoints.
+    `EVProblem.from_cfg(cfg)` simulates in memory (nothing stored), for pymoo's own `minimize`;
+    a study attaches the batch function of its Evaluator at run time (left out of checkpoints).
+    `last` is the Batch of the last population (`last.wide`: its variables and metrics).
     """
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, batch: Callable[[pd.DataFrame], Batch] | None = None):
         super().__init__(
             n_var=len(problem.variables),
             n_obj=len(problem.objective_specs),
             n_ieq_constr=len(problem.constraint_names),
             xl=np.array([v.low for v in problem.variables]),
             xu=np.array([v.high for v in problem.variables]),
-            requires_kwargs=True,
             exclude_from_serialization=["batch", "last"],
         )
         self.study = problem
-        self.batch: Batch | None = None
-        self.last: pd.DataFrame | None = None
+        self.batch = batch
+        self.last: Batch | None = None
 
-    def _evaluate(self, X, out, *args, generation=None, after_store=None, **kwargs):
-        wide = self.batch(pd.DataFrame(X, columns=self.study.names), generation, after_store)
-        out["F"] = self.study.objectives(wide)
-        out["G"] = self.study.constraints(wide)
-        self.last = wide
+    @classmethod
+    def from_cfg(cls, cfg: DictConfig) -> EVProblem:
+        """The study of `cfg.problem`, each population simulated by `cfg.evaluator`'s backend."""
+        problem = Problem.from_cfg(cfg)
+        return cls(problem, Evaluator(cfg, problem=problem).evaluate)
+
+    @property
+    def repair(self) -> IntegerRepair:
+        """The repair that rounds the integer variables (give it to the algorithm)."""
+        return IntegerRepair([i for i, v in enumerate(self.study.variables) if v.type == "int"])
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        batch = self.batch(pd.DataFrame(X, columns=self.study.names))
+        out["F"] = self.study.objectives(batch.wide)
+        out["G"] = self.study.constraints(batch.wide)
+        self.last = batch
 
 
 class IntegerRepair(Repair):
@@ -154,41 +166,49 @@ def count_setting(opt: DictConfig, key: str, minimum: int = 1) -> int:
     return value
 
 
+#: optimizer.kind -> builder(opt, problem, repair) -> (algorithm, n_gen)
+ALGORITHMS = Registry("optimizer.kind")
+
+
 def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
     """The pymoo algorithm of `optimizer.kind`, seeded with `optimizer.seed`, and its n_gen."""
-    kind = opt.get("kind")
-    repair = IntegerRepair([i for i, v in enumerate(problem.variables) if v.type == "int"])
-    common = {"seed": int(opt.seed)}
-    if kind == "nsga2":
-        algorithm = NSGA2(
-            pop_size=count_setting(opt, "pop_size", 2),
-            repair=repair,
-            eliminate_duplicates=bool(opt.eliminate_duplicates),
-            **_operators(opt),
-            **common,
-        )
-    elif kind == "nsga3":
-        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
-        algorithm = NSGA3(
-            ref_dirs=ref_dirs,
-            pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
-            repair=repair,
-            eliminate_duplicates=bool(opt.eliminate_duplicates),
-            **_operators(opt),
-            **common,
-        )
-    elif kind == "ctaea":
-        ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
-        algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), **common)
-    elif kind == "random":
-        algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, **common)
-    elif kind == "grid":
-        points = grid_points(problem, opt.levels)
-        batch = count_setting(opt, "batch_size")
-        return GridSearch(points, batch, **common), math.ceil(len(points) / batch)
-    else:
-        raise ConfigError(
-            f"optimizer.kind: unknown {kind!r}; allowed: ['nsga2', 'nsga3', 'ctaea', 'random', "
-            "'grid']"
-        )
+    build = ALGORITHMS.lookup(opt.get("kind"))
+    return build(opt, problem, EVProblem(problem).repair)
+
+
+@ALGORITHMS.register("nsga2")
+def _nsga2(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    algorithm = NSGA2(pop_size=count_setting(opt, "pop_size", 2), repair=repair,
+                      eliminate_duplicates=bool(opt.eliminate_duplicates), **_operators(opt),
+                      seed=int(opt.seed))
     return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("nsga3")
+def _nsga3(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+    algorithm = NSGA3(ref_dirs=ref_dirs,
+                      pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
+                      repair=repair, eliminate_duplicates=bool(opt.eliminate_duplicates),
+                      **_operators(opt), seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("ctaea")
+def _ctaea(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
+    algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("random")
+def _random(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, seed=int(opt.seed))
+    return algorithm, count_setting(opt, "n_gen")
+
+
+@ALGORITHMS.register("grid")
+def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    points = grid_points(problem, opt.levels)
+    batch = count_setting(opt, "batch_size")
+    return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)

@@ -3,8 +3,8 @@
 # designs over NEDC, the acceleration test and the 250 s max-speed test, runs the NSGA-II study
 # (problem paper, optimizer nsga2), and writes reports/paper_reproduction/<run_id>/ with a verdict
 # per number (pass, fail, or not reproducible with evpipe's own evidence) and Figs 14-21 redrawn.
-# The numbers below are the paper's (inputs to compare with, not results); the tolerances are
-# those of issue 6.
+# The numbers below are the paper's (inputs to compare with, not results), each with the
+# tolerance of evpipe's check.
 defaults:
   - override /scenario: nedc
   - override /performance: [acceleration, max_speed]
@@ -35,6 +35,8 @@ reproduction:
     mass_reduction: [0.20, 0.005]            # optimum against default
     front_battery_mass_kg: [146.8, 198.4]    # floor checked by a Cmax x per-cell current scan
     front_soc_end: [0.71, 0.76]              # checked on the front's packs >= the mass floor
+    table2_ns: [74, 83]                      # Table 2 ranges over the front
+    table2_np: [4, 5]
     table2_peak_power_kw: [151.1, 178.4]
     table2_rg: [4.92, 7.36]
     table2_rg_tolerance: 0.25
