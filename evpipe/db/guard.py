@@ -15,7 +15,6 @@ found, PostgreSQL gets it through the extended protocol, which refuses several s
 import re
 
 import duckdb
-import psycopg
 import sqlalchemy as sa
 
 from evpipe.db.engine import first_line
@@ -58,10 +57,14 @@ def run_statement(conn: sa.Connection, sql: str) -> tuple[list[str], list[tuple]
             return _run_postgresql(conn.connection.driver_connection, sql)
         result = conn.execution_options(no_parameters=True).exec_driver_sql(sql)
         return (list(result.keys()), result.fetchall()) if result.returns_rows else ([], [])
-    except (duckdb.Error, psycopg.Error) as exc:
+    except duckdb.Error as exc:
         raise SQLError(first_line(exc)) from None
     except sa.exc.DBAPIError as exc:
         raise SQLError(first_line(exc.orig)) from None
+    except Exception as exc:  # the PostgreSQL driver's errors (psycopg is an optional extra)
+        if type(exc).__module__.split(".")[0] != "psycopg":
+            raise
+        raise SQLError(first_line(exc)) from None
 
 
 def _run_duckdb(raw, sql: str) -> tuple[list[str], list[tuple]]:
