@@ -3,20 +3,22 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# What the test suite exercises: the scale-out extras too, so CI runs their tests.
+EXTRAS := dev,dask,postgres,joblib,slurm
 
-.PHONY: install run test bench lint clean
+.PHONY: install run test bench lint docs clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
 run: install
-	$(BIN)/python -m evpipe +experiment=nedc_pareto
+	$(BIN)/evpipe +experiment=nedc_pareto
 
 test: install
 	$(BIN)/python -m pytest -q
@@ -27,5 +29,9 @@ bench: install
 lint: install
 	$(BIN)/ruff check evpipe tests benchmarks
 
+docs: install
+	$(BIN)/pip install -q -e '.[docs]'
+	$(BIN)/mkdocs build --strict
+
 clean:
-	rm -rf runs/* reports/* .pytest_cache
+	rm -rf runs/* reports/* site/ .pytest_cache

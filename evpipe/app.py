@@ -1,4 +1,4 @@
-"""The command line: `python -m evpipe [+experiment=NAME] [overrides]` (Hydra).
+"""The command line: `evpipe [+experiment=NAME] [overrides]` (Hydra; also `python -m evpipe`).
 
 mode=simulate evaluates `design.points`; mode=optimize runs the study declared in `problem` and
 `optimizer`; mode=calibrate fits unspecified parameters (`calibration`); mode=reproduce compares
@@ -25,8 +25,6 @@ from evpipe.problem import Problem
 from evpipe.runinfo import run_record
 from evpipe.scenarios.cycles import CycleError
 
-#: The config tree ships inside the package (a checkout and a wheel alike).
-CONF_DIR = Path(__file__).resolve().parent / "conf"
 #: Errors in the user's input or environment: shown as one line, exit status 2.
 USER_ERRORS = (ConfigError, CycleError, DecisionError, StoreError)
 
@@ -122,7 +120,7 @@ def _output_dir() -> str:
     return HydraConfig.get().runtime.output_dir if HydraConfig.initialized() else "."
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+@hydra.main(config_path="pkg://evpipe.conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: one-line errors for bad input, exit status 2."""
     try:

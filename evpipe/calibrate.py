@@ -26,12 +26,12 @@ from tabulate import tabulate
 
 from evpipe.components import COMPONENTS
 from evpipe.components.base import ConfigError, numeric_fields
+from evpipe.config import CONF_DIR
 from evpipe.sim.api import scenarios
 from evpipe.sim.params import ALIASES
 
 log = logging.getLogger(__name__)
 
-CONF_DIR = Path(__file__).resolve().parent / "conf"
 FAILED_RESIDUAL = 100.0  # residual standing in for a failed design's missing metric
 RULE = "calibrated"
 _META = {f"{s}.{f.name}": f.metadata for s, cls in COMPONENTS.items() for f in numeric_fields(cls)}

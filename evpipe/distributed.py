@@ -16,6 +16,7 @@ closes what it opened on `close()`, when it is garbage-collected, or at interpre
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import logging
 import math
@@ -65,6 +66,8 @@ class DaskBackend:
     """Callable backend (designs -> status frame, long metrics) running on a Dask cluster."""
 
     def __init__(self, cfg: DictConfig):
+        if importlib.util.find_spec("distributed") is None:
+            raise ConfigError("evaluator=dask: Dask is not installed; pip install 'evpipe[dask]'")
         ev = cfg.evaluator
         self.address = str(ev.get("address") or "")
         self.n_workers = _positive(ev, "n_workers")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -9,25 +10,32 @@ from pathlib import Path
 
 import pytest
 import sqlalchemy as sa
-from hydra import compose, initialize_config_dir
+
+from evpipe.config import CONF_DIR, load_config
 
 ROOT = Path(__file__).resolve().parent.parent
-CONF = ROOT / "evpipe" / "conf"
+CONF = CONF_DIR
 PG_URL = "postgresql+psycopg://@127.0.0.1:5432/test"
 
 
-def readme_section(title: str) -> str:
-    """The text of one `## <title>` section of the README (to test its examples as written)."""
-    text = (ROOT / "README.md").read_text()
-    start = text.index(f"\n## {title}")
-    end = text.find("\n## ", start + 1)
-    return text[start:end if end > 0 else None]
+def docs_page(name: str) -> str:
+    """The text of the documentation page docs/<name>.md (to test its examples as written)."""
+    return (ROOT / "docs" / f"{name}.md").read_text()
 
 
 def compose_cfg(*overrides: str):
     """The composed root config with command-line style overrides."""
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    return load_config(overrides)
+
+
+def needs_extra(extra: str, module: str) -> pytest.MarkDecorator:
+    """Skip a test when the optional dependency behind one of evpipe's extras is missing."""
+    try:
+        missing = importlib.util.find_spec(module) is None
+    except ModuleNotFoundError:  # its parent package is missing too
+        missing = True
+    return pytest.mark.skipif(missing, reason=f"{module} is not installed: this test needs the "
+                              f"{extra} extra (pip install 'evpipe[{extra}]'; make install has it)")
 
 
 @pytest.fixture
@@ -38,6 +46,8 @@ def cfg_factory():
 @contextmanager
 def postgres_schema() -> Iterator[str]:
     """A URL on a fresh schema of database `test` (dropped afterwards); skip if unreachable."""
+    pytest.importorskip("psycopg", reason="psycopg is not installed: PostgreSQL tests need the "
+                        "postgres extra (pip install 'evpipe[postgres]'; make install has it)")
     engine = sa.create_engine(PG_URL, connect_args={"connect_timeout": 3})
     try:
         with engine.connect():

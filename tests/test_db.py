@@ -19,10 +19,10 @@ from filelock import FileLock, Timeout
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, Store, StoreError
 from evpipe.db.schema import metadata, view_column
-from tests.conftest import postgres_schema, readme_section
+from tests.conftest import docs_page, postgres_schema
 
 HERE = Path(__file__).parent
-DOC = readme_section("Results database")
+DOC = docs_page("database")
 WRITER = HERE / "db_writer.py"
 
 

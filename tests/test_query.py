@@ -16,10 +16,10 @@ from filelock import FileLock
 
 from evpipe.db import Store
 from evpipe.query import main
-from tests.conftest import readme_section
+from tests.conftest import docs_page
 
 HERE = Path(__file__).parent
-DOC = readme_section("Results database")
+DOC = docs_page("database")
 DOC_QUERIES = re.findall(r"```sql\n(.*?)```", DOC, re.DOTALL)
 SQL = "SELECT design_id, ns, emf, status, failure_reason FROM designs ORDER BY design_id"
 

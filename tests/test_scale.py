@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import compose_cfg, postgres_schema
+from conftest import compose_cfg, needs_extra, postgres_schema
 
 from evpipe import optimize
 from evpipe.components.base import ConfigError
@@ -36,6 +36,9 @@ NARROW = ("problem.variables=[{name: ns, type: int, low: 45, high: 65}, "
 # t_0_100_s, which is NaN, so not stored, for a car that never reaches 100 km/h)
 METRICS_PER_DESIGN = {"nedc": 9 + 3 + 2, "wltc3b": 9 + 3 + 2}
 FIXTURE_WORKERS: set[int] = set()  # pids of the module's shared cluster, not a test's own
+needs_dask = needs_extra("dask", "distributed")
+needs_joblib = needs_extra("joblib", "hydra_plugins.hydra_joblib_launcher")
+needs_submitit = needs_extra("slurm", "hydra_plugins.hydra_submitit_launcher")
 
 
 def multirun(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
@@ -85,6 +88,7 @@ def assert_every_job_landed(runs: pd.DataFrame, sweep: Path, n_jobs: int, pop_x_
 
 
 # --- Hydra launchers ------------------------------------------------------------------------
+@needs_joblib
 def test_joblib_sweep_lands_every_job_in_one_duckdb(tmp_path):
     db = tmp_path / "x.duckdb"
     multirun(tmp_path, *TINY, "scenario=nedc,wltc3b", "vehicle.mass_kg=1400,1700",
@@ -130,6 +134,7 @@ def test_report_sweep_argument_errors(tmp_path, capsys):
     assert "no runs recorded with sweep_dir" in capsys.readouterr().err
 
 
+@needs_submitit
 def test_submitit_local_job_lands(tmp_path):
     db = tmp_path / "s.duckdb"
     multirun(tmp_path, *TINY, f"db.url=duckdb:///{db}", "report=false",
@@ -162,6 +167,7 @@ def designs_mix() -> pd.DataFrame:
     return pd.concat([X, extremes], ignore_index=True)
 
 
+@needs_dask
 def test_dask_backend_bit_identical_to_serial(dask_address):
     cfg = compose_cfg(*TINY, "evaluator=dask", f"evaluator.address={dask_address}",
                       "evaluator.chunk_size=5", "battery.soc_init=0.1")  # small packs run flat
@@ -178,6 +184,7 @@ def test_dask_backend_bit_identical_to_serial(dask_address):
     pd.testing.assert_frame_equal(metrics, want_metrics, check_exact=True)
 
 
+@needs_dask
 def test_dask_worker_with_another_model_is_refused(dask_address):
     from distributed import Client
 
@@ -202,6 +209,7 @@ def test_dask_worker_with_another_model_is_refused(dask_address):
             client.run(patch, False)
 
 
+@needs_dask
 def test_dask_bad_config_is_one_line_error():
     with pytest.raises(ConfigError, match=r"^evaluator.n_workers: must be an integer >= 1"):
         make_backend(compose_cfg("evaluator=dask", "evaluator.n_workers=0"))
@@ -217,6 +225,7 @@ def _dask_children() -> list:
             if "Dask" in p.name and p.pid not in FIXTURE_WORKERS]
 
 
+@needs_dask
 def test_dask_study_on_local_cluster_matches_serial(tmp_path):
     """A whole study with evaluator=dask on its own 2-worker LocalCluster stores the same rows
     as the serial evaluator, and the cluster is gone when the study returns."""
@@ -235,6 +244,7 @@ def test_dask_study_on_local_cluster_matches_serial(tmp_path):
     pd.testing.assert_frame_equal(stored["dask"][1], stored["serial"][1], check_exact=True)
 
 
+@needs_dask
 def test_evaluator_close_releases_the_local_cluster(tmp_path):
     cfg = compose_cfg(*TINY, "evaluator=dask", "evaluator.n_workers=1",
                       f"db.url=duckdb:///{tmp_path / 'c.duckdb'}")
@@ -275,6 +285,7 @@ def test_postgres_study_cache_and_report(pg_url, tmp_path):
     assert index.exists() and "Pareto front" in index.read_text()
 
 
+@needs_joblib
 def test_postgres_four_parallel_jobs_lose_no_row(pg_url, tmp_path):
     multirun(tmp_path, *TINY, "scenario=nedc,wltc3b", "seed=3,4", f'db.url="{pg_url}"',
              "report=false", "hydra/launcher=joblib", "hydra.launcher.n_jobs=4")

@@ -18,6 +18,7 @@ defaults:
   - decision: [min_battery_mass, min_gear_ratio, knee, weighted_sum, topsis, lexicographic]
   - evaluator: serial
   - calibration: paper                      # targets and parameters for mode=calibrate
+  - override hydra/help: evpipe             # `evpipe --help`
   - _self_
 
 name: default          # experiment name recorded in the database and used for output folders

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,12 +33,37 @@ _TRACE_META = {"low": 1e-4, "high": 60.0, "unit": "s", "integer": False}
 
 @dataclass
 class SimResult:
-    """Per-design table, long metrics table and optional long traces table."""
+    """Per-design table, long metrics table and optional long traces table.
 
-    designs: pd.DataFrame
-    metrics: pd.DataFrame
-    traces: pd.DataFrame | None
+    Every table has the design's `row` (its position in the designs given) and `label`.
+    """
+
+    designs: pd.DataFrame  # label, the design columns, battery_mass_kg, status, failure_reason
+    metrics: pd.DataFrame  # row, label, scenario, metric, value
+    traces: pd.DataFrame | None  # row, label, scenario, time_s, speed_kmh, ... (traces=...)
     energy: pd.DataFrame  # per design and scenario: every energy account of the kernel [J]
+
+    def wide(self) -> pd.DataFrame:
+        """One row per design, indexed by label: the designs table, then one
+        `<scenario>.<metric>` column per metric (the output contract's wide names)."""
+        keys = self.metrics["scenario"] + "." + self.metrics["metric"]
+        values = self.metrics.assign(key=keys).pivot(index="row", columns="key", values="value")
+        values = values.reindex(columns=pd.unique(keys))
+        values.columns.name = None
+        return self.designs.join(values).set_index("label")
+
+    @staticmethod
+    def labels_of(designs: pd.DataFrame, labels: Sequence[str] | None = None) -> list[str]:
+        """The designs' labels: a `label` column, else `labels`, else `design_<row>`; unique."""
+        if "label" not in designs.columns and labels is None:
+            return [f"design_{i}" for i in range(len(designs))]
+        found = [str(x) for x in (designs["label"] if "label" in designs.columns else labels)]
+        if len(found) != len(designs):
+            raise ConfigError(f"labels: {len(found)} given for {len(designs)} designs")
+        repeated = sorted(x for x, n in Counter(found).items() if n > 1)
+        if repeated:
+            raise ConfigError(f"design labels must be unique; repeated: {', '.join(repeated)}")
+        return found
 
 
 def scenarios(cfg: DictConfig) -> list[scenario_spec.Scenario]:
@@ -69,16 +96,21 @@ def sim_path(cfg: DictConfig) -> str:
     return path
 
 
-def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = False) -> SimResult:
+def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = False,
+             labels: Sequence[str] | None = None) -> SimResult:
     """Simulate every design over every configured scenario.
 
     `designs` has one row per design and one column per varied parameter (aliases ns, np, emf,
-    rg or dotted config paths). One design and a batch containing it give identical numbers
-    (on the fast path to within its documented tolerance of the forward one, README, "Performance").
+    rg or dotted config paths), plus an optional `label` column; without it `labels` names the
+    designs (default `design_<row>`). `traces`: True or a list of scenario names. One design and
+    a batch containing it give identical numbers (on the fast path to within its documented
+    tolerance of the forward one, docs "Performance"). `.wide()` gives one row per label.
     """
     model, scens = validate(cfg)
     use_fast = sim_path(cfg) == "fast"
     designs = designs.reset_index(drop=True)
+    names = SimResult.labels_of(designs, labels)
+    designs = designs.drop(columns="label", errors="ignore")
     params = param_matrix(model, designs)
     soc_pts, ocv_pts = model.ocv_table
     codes = np.zeros(len(designs), dtype=np.int64)
@@ -105,17 +137,23 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         if want_trace:
             trace_frames.append(_traces(scen, tr, stride))
     table = designs.copy()
+    table.insert(0, "label", names)
     table["battery_mass_kg"] = (params[:, K.NS] * params[:, K.NP] * params[:, K.CELL_KG])
     table["status"] = np.where(codes == 0, "ok", "failed")
     table["failure_reason"] = reasons
     metrics = pd.concat(metric_frames, ignore_index=True)
     failed = table.index[codes > 0]
     metrics.loc[metrics["row"].isin(failed), "value"] = np.nan
+
+    def keyed(frame: pd.DataFrame) -> pd.DataFrame:  # `label` next to `row`
+        frame.insert(1, "label", np.asarray(names, dtype=object)[frame["row"].to_numpy()])
+        return frame
+
     return SimResult(
         designs=table,
-        metrics=metrics,
-        traces=pd.concat(trace_frames, ignore_index=True) if trace_frames else None,
-        energy=pd.concat(energy_frames, ignore_index=True),
+        metrics=keyed(metrics),
+        traces=keyed(pd.concat(trace_frames, ignore_index=True)) if trace_frames else None,
+        energy=keyed(pd.concat(energy_frames, ignore_index=True)),
     )
 
 
