@@ -5,10 +5,10 @@
 
 What `make run` does after composing the config, in a temporary directory: open a fresh
 results store (a DuckDB file, or `--db memory`), run the study, then `select_and_trace` and
-`write_report` (the report goes into the temporary directory). Prints the hypervolume and
-feasible count every 10 generations, the Table-2 summary, the time of each part, and one JSON
-line: {"benchmark": "study", ..., "wall_s": ..., "study_s": ..., "select_trace_s": ...,
-"report_s": ...}; `wall_s` is the whole thing.
+`write_report` (the report goes into the temporary directory). Prints the machine (cores, CPU,
+vector features, load), the hypervolume and feasible count every 10 generations, the time of
+each part, and one JSON line: {"benchmark": "study", ..., "wall_s": ..., "study_s": ...,
+"select_trace_s": ..., "report_s": ..., "machine": {...}}; `wall_s` is the whole thing.
 """
 
 from __future__ import annotations
@@ -17,33 +17,27 @@ import argparse
 import json
 import tempfile
 import time
-from pathlib import Path
 
-from hydra import compose, initialize_config_dir
+from machine import describe, machine  # benchmarks/machine.py, beside this script
 from tabulate import tabulate
 
+import evpipe
 from evpipe import report
 from evpipe.db import Store
 from evpipe.optimize import main
 
-CONF = Path(__file__).resolve().parent.parent / "evpipe" / "conf"
-
 
 def _config(tmp: str, pop: int, n_gen: int, seed: int, optimizer: str, db: str):
     url = "duckdb:///:memory:" if db == "memory" else f"duckdb:///{tmp}/bench.duckdb"
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(
-            "config",
-            overrides=[
-                "+experiment=nedc_pareto",
-                f"optimizer={optimizer}",
-                f"db.url={url}",
-                f"optimizer.checkpoint_dir={tmp}/checkpoints",
-                f"optimizer.pop_size={pop}",
-                f"optimizer.n_gen={n_gen}",
-                f"seed={seed}",
-            ],
-        )
+    return evpipe.load_config([
+        "+experiment=nedc_pareto",
+        f"optimizer={optimizer}",
+        f"db.url={url}",
+        f"optimizer.checkpoint_dir={tmp}/checkpoints",
+        f"optimizer.pop_size={pop}",
+        f"optimizer.n_gen={n_gen}",
+        f"seed={seed}",
+    ])
 
 
 def _timed(parts: dict[str, float], name: str, fn, *args):
@@ -58,6 +52,8 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "fi
         with_report: bool = True) -> dict:
     """Run the study (and its report) in a temporary directory and return its statistics."""
     parts: dict[str, float] = {}
+    before = machine()
+    print(describe(before), flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = _config(tmp, pop, n_gen, seed, optimizer, db)
         start = time.perf_counter()
@@ -78,6 +74,9 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "fi
     print(tabulate(shown, headers="keys", showindex=False, floatfmt=("g", "g", "g", "g", ".4f")))
     print(tabulate([(k.removesuffix("_s"), v) for k, v in parts.items()]
                    + [("whole", round(wall_s, 2))], headers=["part", "wall time (s)"]))
+    after = machine()
+    print(f"1-min load before {before['load_avg_1min']}, after {after['load_avg_1min']} "
+          f"(figures taken while the machine is busy are noisy)")
     evaluations = int(gens["n_evals"].sum())
     return {
         "benchmark": "study",
@@ -93,6 +92,7 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "fi
         "wall_s": round(wall_s, 2),
         **parts,
         "ms_per_design": round(1000 * parts["study_s"] / max(evaluations, 1), 2),
+        "machine": {**before, "load_avg_1min_after": after["load_avg_1min"]},
     }
 
 

@@ -97,8 +97,8 @@ def test_wheel_simulates_two_designs_from_outside_the_checkout(site, tmp_path):
     pd.testing.assert_series_equal(got.sort_index(), expected.sort_index(), rtol=1e-9,
                                    check_names=False)
     query = _run(site, tmp_path, str(site / "bin" / "evpipe-query"), "--db", "wheel.duckdb",
-                 "SELECT count(*) AS n FROM designs")
-    assert query.returncode == 0 and query.stdout.split()[-1] == "2", query.stderr
+                 "--format", "csv", "SELECT count(*) AS n FROM designs")
+    assert query.returncode == 0 and query.stdout.split() == ["n", "2"], query.stderr
 
 
 def test_help_says_what_evpipe_is_and_lists_modes_groups_commands(site, tmp_path):

@@ -76,7 +76,7 @@ def study(tmp_path_factory):
     cfg = compose_cfg("tiny")
     run_id = store_study(store, cfg, sample())
     picks = select_and_trace(cfg, store, run_id)
-    index = write_report(store, run_id, root / "reports")
+    index = write_report(store, run_id, root / "reports", svg=True)
     yield store, cfg, run_id, picks, index
     store.close()
 
@@ -147,7 +147,7 @@ def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkey
         monkeypatch.setattr(render, "_cores", lambda: 1)
     else:  # the helper exits with an error at once: this process draws its figures
         monkeypatch.setattr(render.sys, "executable", "false")
-    again = write_report(store, run_id, tmp_path / "again")
+    again = write_report(store, run_id, tmp_path / "again", svg=True)
     assert _figure_bytes(again.parent) == _figure_bytes(index.parent)
 
 
@@ -189,8 +189,11 @@ def test_cli_latest_without_pareto_or_feasible_designs(tmp_path, capsys):
         # rg = 12 makes every design too slow at 10 s: nothing is feasible
         run_id = store_study(store, cfg, sample().assign(rg=12.0).head(4), pareto=False)
     assert main(["run=latest", f"db={db}", f"out={tmp_path / 'r'}"]) == 0
-    index = Path(capsys.readouterr().out.strip())
-    assert index == tmp_path / "r" / "nofeasible" / run_id / "index.html"
+    said = capsys.readouterr()
+    index = Path(said.out.strip())
+    assert index == tmp_path / "r" / "index.html"
+    assert f"run=latest: {run_id} (experiment nofeasible, mode optimize" in said.err
+    assert "no rule found a candidate; nothing was written" in said.err
     md = index.with_name("report.md").read_text()
     assert "no candidate left" in md and "computed here" in md
     assert main(["run=nope", f"db={db}"]) == 1
@@ -244,3 +247,65 @@ def test_parallel_draws_the_pareto_set_as_one_collection_under_the_picks():
     np.testing.assert_allclose(scaled, [[0, 0], [0.5, 1], [1, 0.5]])
     pick = [line for line in ax.lines if line.get_color() == "red"]
     assert len(pick) == 1 and pick[0].get_zorder() >= designs.get_zorder()
+
+
+def test_png_only_unless_svg_is_asked_for(study, tmp_path):
+    store, _, run_id, _, _ = study
+    index = write_report(store, run_id, out_dir=tmp_path / "png")
+    assert index == tmp_path / "png" / "index.html"
+    assert not list(index.parent.glob("*.svg")) and list(index.parent.glob("*.png"))
+    parser = Links()
+    parser.feed(index.read_text())
+    assert not [r for r in parser.refs if r.endswith(".svg")]
+
+
+def test_designs_below_a_reference_speed_are_marked(study):
+    store, _, run_id, _, index = study
+    md = (index.parent / "report.md").read_text()
+    blocks = re.findall(r"```sql\n(.*?)\n```", md, flags=re.S)
+    front = store.read_sql(next(b for b in blocks if "group_size" in b))
+    top = store.metrics(run_id, wide=True).set_index("design_id")["max_speed.max_speed_kmh"]
+    reached = front.set_index("design_id")["reached max_speed 120 km/h"]
+    assert set(reached) <= {"yes", "no"}
+    expected = np.where(top.loc[reached.index] < 120 - 1.0, "no", "yes")
+    assert (reached.to_numpy() == expected).all()
+    if (reached == "no").any():
+        assert "Pareto designs do not reach 120 km/h in the max_speed test" in md
+
+
+def test_pareto_table_groups_near_duplicates(study):
+    store, cfg, run_id, _, index = study
+    md = (index.parent / "report.md").read_text()
+    blocks = re.findall(r"```sql\n(.*?)\n```", md, flags=re.S)
+    front = store.read_sql(next(b for b in blocks if "group_size" in b))
+    n_pareto = len(store.read_sql(f"SELECT design_id FROM pareto WHERE run_id = '{run_id}'"))
+    assert front["group_size"].sum() == n_pareto
+    bins = {v.name: (v.low, v.high) for v in cfg.problem.variables}
+    key = front[["ns", "np"]].assign(
+        emf=((front["emf"] - bins["emf"][0]) * 100 / (bins["emf"][1] - bins["emf"][0])).round(),
+        rg=((front["rg"] - bins["rg"][0]) * 100 / (bins["rg"][1] - bins["rg"][0])).round())
+    assert not key.duplicated().any()  # one row per group
+
+
+def test_pick_numbers_never_overlap():
+    from evpipe.report import figures
+
+    close = np.array([0.5, 0.5001, 0.5002, 0.1, 0.98, 0.99])
+    placed = figures.spread(close, gap=0.07)
+    assert (np.diff(np.sort(placed)) >= 0.07 - 1e-12).all()
+    assert placed.min() >= 0 and placed.max() <= 1
+    assert (np.argsort(placed, kind="stable") == np.argsort(close, kind="stable")).all()
+    many = figures.spread(np.zeros(30), gap=0.07)  # more than fit: spaced evenly over [0, 1]
+    assert np.allclose(np.diff(np.sort(many)), 1 / 29)
+
+
+def test_cli_latest_prefers_the_newest_optimisation_and_says_so(study, tmp_path, capsys):
+    store, cfg, run_id, _, _ = study
+    later = store.start_run(**{**run_record(cfg), "mode": "simulate"})
+    store.finish_run(later)
+    assert store.latest_run() == later
+    assert main(["run=latest", f"db={store.db.url}", f"out={tmp_path / 'latest'}",
+                 "select=never"]) == 0
+    said = capsys.readouterr()
+    assert f"run=latest: {run_id} (experiment tiny, mode optimize, finished" in said.err
+    assert Path(said.out.strip()) == tmp_path / "latest" / "index.html"

@@ -1,10 +1,14 @@
-"""`python -m evpipe.report run=<run_id|latest> [db=<url or path>] [out=reports] [name=<experiment>]
+"""`evpipe-report run=<run_id|latest> [db=<url or path>] [out=<folder>] [name=<experiment>]
 [select=auto|never]`: write a run's report from the database. `sweep=<multirun dir|latest>`
 instead of `run=` writes one page comparing the jobs of a multirun sweep (evpipe.report.sweep).
 
+`run=latest` is the newest optimisation run (of experiment `name` if given), or the newest run
+of any mode when there is none; the command says which run it picked. `out` is the report's
+folder (default `reports/<experiment>/<run_id>`, `reports/sweeps/<sweep>` for a sweep).
 `select=auto` (default) first applies the run's decision rules and simulates the picks' traces
-when the run has no stored selections (e.g. a study run with report=false or interrupted);
-`select=never` only reads. `name` restricts `run=latest` to one experiment.
+when the run has no stored selections (e.g. a study run with report=false or interrupted), and
+says that it wrote them into the database; `select=never` only reads. `svg=true` writes every
+figure as SVG too. Messages go to stderr, the path of index.html to stdout.
 """
 
 from __future__ import annotations
@@ -20,10 +24,11 @@ from evpipe.report import sweep
 from evpipe.report.trace import select_and_trace
 from evpipe.report.write import write_report
 
-USAGE = ("python -m evpipe.report run=<run_id|latest>|sweep=<multirun dir|latest> "
-         "[db=<url or path>] [out=reports] [name=<experiment>] [select=auto|never]")
-ALLOWED = {"run": None, "sweep": None, "db": DEFAULT_URL, "out": "reports", "name": None,
-           "select": "auto"}
+USAGE = ("evpipe-report run=<run_id|latest>|sweep=<multirun dir|latest> "
+         "[db=<url or path>] [out=<folder>] [name=<experiment>] [select=auto|never] "
+         "[svg=false|true]")
+ALLOWED = {"run": None, "sweep": None, "db": DEFAULT_URL, "out": None, "name": None,
+           "select": "auto", "svg": "false"}
 
 
 def parse(argv: list[str]) -> dict:
@@ -40,18 +45,29 @@ def parse(argv: list[str]) -> dict:
                          f"\nusage: {USAGE}")
     if args["select"] not in ("auto", "never"):
         raise SystemExit(f"error: select={args['select']!r}; allowed: auto, never")
+    if args["svg"] not in ("false", "true"):
+        raise SystemExit(f"error: svg={args['svg']!r}; allowed: false, true")
     return args
 
 
 def resolve_run(store: Store, run: str, name: str | None) -> str:
-    """The run_id for `run` (`latest`: the newest run, of experiment `name` if given)."""
+    """The run_id for `run`; `latest`: the newest optimisation run (of experiment `name` if
+    given), else the newest run of any mode. Says on stderr which run `latest` picked."""
     if run != "latest":
         store.run(run)  # raises StoreError for an unknown run_id
         return run
-    found = store.latest_run(experiment=name)
+    found = store.latest_run(experiment=name, mode="optimize") or store.latest_run(
+        experiment=name)
     if found is None:
         raise StoreError("no runs in the database" + (f" for experiment {name!r}" if name else ""))
+    rec = store.run(found)
+    note(f"run=latest: {found} (experiment {rec['experiment']}, mode {rec['mode']}, "
+         f"{rec['status']}, started {rec['started_at']:%Y-%m-%d %H:%M:%S} UTC)")
     return found
+
+
+def note(message: str) -> None:
+    print(f"evpipe-report: {message}", file=sys.stderr)
 
 
 def run_plan(store: Store, args: dict):
@@ -83,9 +99,13 @@ def main(argv: list[str] | None = None) -> int:
         if args["select"] == "auto" and todo:
             with Store(args["db"]) as store:
                 for run_id, cfg in todo:
-                    select_and_trace(cfg, store, run_id)
+                    picks = select_and_trace(cfg, store, run_id).dropna(subset=["design_id"])
+                    note(f"run {run_id} had no stored picks: applied its decision rules; "
+                         + (f"wrote {len(picks)} pick(s) and their traces into {store.db.label}"
+                            " (select=never only reads)" if len(picks) else
+                            "no rule found a candidate; nothing was written"))
         with Store(args["db"], read_only=True) as store:
-            path = write(store, target, args["out"])
+            path = write(store, target, out_dir=args["out"], svg=args["svg"] == "true")
     except (StoreError, DecisionError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -14,6 +14,9 @@ from evpipe.decision import DecisionError, Objective, declared_rules, objective_
 from evpipe.decision.objectives import parse_objectives
 from evpipe.report import sql
 
+#: A test's top speed this far below its reference speed counts as not reaching it.
+REFERENCE_TOLERANCE_KMH = 1.0
+
 
 @dataclass
 class Table:
@@ -40,6 +43,8 @@ class RunData:
     selections: pd.DataFrame = field(default_factory=pd.DataFrame)
     generations: pd.DataFrame = field(default_factory=pd.DataFrame)
     traces: dict[int, pd.DataFrame] = field(default_factory=dict)
+    references: list[tuple[str, float]] = field(default_factory=list)  # (test, speed_kmh)
+    bins: list[tuple[str, float, float, bool]] = field(default_factory=list)  # near-duplicates
 
     @property
     def front(self) -> pd.DataFrame:
@@ -62,6 +67,33 @@ def objectives_of(cfg: DictConfig) -> list[Objective]:
     if cfg.get("problem") is None:
         raise DecisionError("problem: missing from the run's config; cannot tell the objectives")
     return parse_objectives(OmegaConf.to_container(cfg.problem.objectives, resolve=True))
+
+
+def reference_speeds(cfg: DictConfig, wide: pd.DataFrame) -> list[tuple[str, float]]:
+    """(test, speed_kmh) of every performance test that holds a reference speed and reports
+    the top speed it reached (`<test>.max_speed_kmh`), e.g. ("max_speed", 120.0)."""
+    tests = OmegaConf.to_container(cfg.get("performance") or {}, resolve=True)
+    return [(name, float(spec["speed_kmh"])) for name, spec in tests.items()
+            if isinstance(spec, dict) and "speed_kmh" in spec
+            and f"{name}.max_speed_kmh" in wide.columns]
+
+
+def below_reference(wide: pd.DataFrame, references) -> pd.Series:
+    """Per design: the tests whose reference speed it did not reach, joined ('' if none)."""
+    missed = [[] for _ in range(len(wide))]
+    for test, speed in references:
+        short = (wide[f"{test}.max_speed_kmh"] < speed - REFERENCE_TOLERANCE_KMH).to_numpy()
+        for i in np.flatnonzero(short):
+            missed[i].append(test)
+    return pd.Series([", ".join(m) for m in missed], index=wide.index)
+
+
+def variable_bins(cfg: DictConfig) -> list[tuple[str, float, float, bool]]:
+    """(name, low, high, is_integer) of the problem's variables: near-duplicates share their
+    integers and lie in the same 1 % of each real variable's range."""
+    entries = OmegaConf.to_container(cfg.problem, resolve=True).get("variables") or []
+    return [(v["name"], float(v["low"]), float(v["high"]), v.get("type") == "int")
+            for v in entries if float(v["high"]) > float(v["low"])]
 
 
 def load_wide(store, run_id: str) -> tuple[pd.DataFrame, list[str]]:
@@ -124,8 +156,10 @@ def load(store, run_id: str) -> RunData:
     order = selections["rule"].map({r: i for i, r in enumerate(rules)})
     selections = selections.assign(_o=order).sort_values(["_o", "rank"]).drop(columns="_o")
     selections = selections.reset_index(drop=True)
+    references = reference_speeds(cfg, wide)
+    wide = wide.assign(below_reference=below_reference(wide, references))
     data = RunData(run, cfg, rules, objectives, constraints_of(cfg), variables, wide, stored,
-                   selections)
+                   selections, references=references, bins=variable_bins(cfg))
     data.generations = store.read_sql(sql.generations_sql(run_id))
     ids = sorted({int(i) for i in selections["design_id"]})
     data.traces = {i: _ordered(t, cfg) for i in ids if not (t := store.traces(i)).empty}

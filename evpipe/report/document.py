@@ -30,8 +30,9 @@ class Code:
 
 @dataclass
 class FigureRef:
-    name: str  # file stem: name.png and name.svg sit next to the report
+    name: str  # file stem: name.png (and name.svg) sit next to the report
     caption: str
+    svg: bool = True  # an SVG copy is written too
 
 
 def _cells(table: Table) -> tuple[list[str], list[list[str]]]:
@@ -65,16 +66,20 @@ def markdown(blocks: list) -> str:
         elif isinstance(b, Code):
             parts.append(f"```{b.language}\n{b.text.rstrip()}\n```")
         elif isinstance(b, FigureRef):
-            parts.append(f"![{b.caption}]({b.name}.png)\n\n*{b.caption}* ([SVG]({b.name}.svg))")
+            link = f" ([SVG]({b.name}.svg))" if b.svg else ""
+            parts.append(f"![{b.caption}]({b.name}.png)\n\n*{b.caption}*{link}")
     return "\n\n".join(parts) + "\n"
 
 
 CSS = """
 body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 1em auto; padding: 0 1em;
        color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 0.5em 0; font-size: 0.85em; }
-th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; }
-th { background: #f0f0f0; }
+.table { max-width: 100%; max-height: 36em; overflow: auto; margin: 0.5em 0;
+         border: 1px solid #ddd; }
+table { border-collapse: collapse; font-size: 0.85em; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; vertical-align: top; }
+th { background: #f0f0f0; position: sticky; top: 0; max-width: 9em; overflow-wrap: anywhere; }
+td { max-width: 28em; overflow-wrap: anywhere; }
 td:first-child, th:first-child { text-align: left; }
 figure { margin: 1em 0; }
 figure img { max-width: 100%; border: 1px solid #eee; }
@@ -89,7 +94,8 @@ def _html_table(table: Table) -> str:
     body = "".join("<tr>" + "".join(f"<td>{escape(c)}</td>" for c in r) + "</tr>" for r in rows)
     sql = f"<details><summary>SQL</summary><pre>{escape(table.sql)}</pre></details>"
     title = f'<h3 id="{escape(table.anchor)}">{escape(table.title)}</h3>'
-    return f"{title}<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>{sql}"
+    return (f'{title}<div class="table"><table><thead><tr>{th}</tr></thead><tbody>{body}'
+            f"</tbody></table></div>{sql}")
 
 
 def _html_block(b) -> str:
@@ -105,8 +111,9 @@ def _html_block(b) -> str:
         return f"<details>{summary}<pre>{escape(b.text)}</pre></details>"
     if isinstance(b, FigureRef):
         png, svg = escape(b.name + ".png"), escape(b.name + ".svg")
-        caption = f'{escape(b.caption)} (<a href="{svg}">SVG</a>)'
-        return (f'<figure><a href="{svg}"><img src="{png}" alt="{escape(b.caption)}"></a>'
+        target = svg if b.svg else png
+        caption = escape(b.caption) + (f' (<a href="{svg}">SVG</a>)' if b.svg else "")
+        return (f'<figure><a href="{target}"><img src="{png}" alt="{escape(b.caption)}"></a>'
                 f"<figcaption>{caption}</figcaption></figure>")
     raise TypeError(f"unknown report block {type(b).__name__}")
 

@@ -19,6 +19,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from evpipe.report.labels import (
+    BELOW_COLOUR,
     FEASIBLE_COLOUR,
     INFEASIBLE_COLOUR,
     PARETO_COLOUR,
@@ -44,29 +45,39 @@ def fixed_margins(fig: Figure, left_in: float, right_in: float, top_in: float,
                         wspace=wspace, hspace=hspace)
 
 
-def save(fig: Figure, out_dir: Path, name: str) -> list[str]:
-    """Write `name`.png and `name`.svg (no timestamps, so reruns give the same files)."""
+def save(fig: Figure, out_dir: Path, name: str, svg: bool = True) -> list[str]:
+    """Write `name`.png and, with `svg`, `name`.svg (no timestamps: reruns give the same files)."""
     fig.savefig(out_dir / f"{name}.png", dpi=110, metadata={"Software": None})
+    if not svg:
+        return [f"{name}.png"]
     fig.set_layout_engine("none")  # keep the layout just computed: the SVG matches, and faster
     fig.savefig(out_dir / f"{name}.svg", metadata={"Date": None, "Creator": None})
     return [f"{name}.png", f"{name}.svg"]
 
 
+BELOW = "Pareto, below a reference speed"
+
+
 def _classes(wide: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """Designs that simulated, split into infeasible, feasible (off the front) and front."""
+    """Designs that simulated, split into infeasible, feasible (off the front), front, and the
+    front's designs that did not reach a test's reference speed (when there are any)."""
     ok = wide[wide["status"] == "ok"]
     feasible = ok["feasible"].fillna(False).astype(bool)
-    return {
+    below = ok["below_reference"].astype(bool) if "below_reference" in ok else False
+    classes = {
         "infeasible": ok[~feasible],
         "feasible": ok[feasible & ~ok["front"]],
-        "Pareto front": ok[ok["front"]],
+        "Pareto front": ok[ok["front"] & ~below],
+        BELOW: ok[ok["front"] & below],
     }
+    return {name: rows for name, rows in classes.items() if name != BELOW or len(rows)}
 
 
 _CLASS_STYLE = {
     "infeasible": dict(color=INFEASIBLE_COLOUR, marker="x", s=10, alpha=0.5, linewidths=0.7),
     "feasible": dict(color=FEASIBLE_COLOUR, marker="o", s=10, alpha=0.7, linewidths=0),
     "Pareto front": dict(color=PARETO_COLOUR, marker="o", s=18, linewidths=0),
+    BELOW: dict(color=BELOW_COLOUR, marker="v", s=22, linewidths=0),
 }
 
 
@@ -75,7 +86,7 @@ def _pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
     return picks[["rule", "design_id"]].merge(wide, on="design_id", how="inner")
 
 
-def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> None:
+def _scatter(ax, classes, points, colours, x: str, y: str) -> None:
     """One objective pair: design classes (`_classes`), then each rule's pick (`_pick_points`)
     as a ring in its colour."""
     for name, rows in classes.items():
@@ -84,37 +95,82 @@ def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> No
     for i, (rule, rows) in enumerate(groups):  # concentric rings: every rule stays visible
         ax.scatter(rows[x], rows[y], s=40 + 30 * (len(groups) - i), facecolors="none",
                    edgecolors=colours.get(rule, "black"), linewidths=1.4, label=rule, zorder=3)
-    if annotate:
-        for k, ((px, py), rows) in enumerate(points.groupby([x, y], sort=False)):
-            ax.annotate(", ".join(rows["rule"]), (px, py), xytext=(8, 8 - 18 * (k % 2)),
-                        fontsize=7, textcoords="offset points",
-                        color=colours.get(rows["rule"].iloc[0]))
+
+
+def pick_numbers(points: pd.DataFrame) -> pd.DataFrame:
+    """One row per picked design: its number (1, 2, ... in pick order), its rules, and a `*`
+    when it did not reach a reference speed."""
+    rows = []
+    for k, (design_id, picks) in enumerate(points.groupby("design_id", sort=False), start=1):
+        below = bool(picks["below_reference"].iloc[0]) if "below_reference" in picks else False
+        rows.append({"design_id": design_id, "number": f"{k}{'*' if below else ''}",
+                     "rules": ", ".join(picks["rule"])})
+    return pd.DataFrame(rows, columns=["design_id", "number", "rules"])
+
+
+def spread(positions: np.ndarray, gap: float) -> np.ndarray:
+    """Positions in [0, 1], kept in order and moved apart to at least `gap` from each other."""
+    order = np.argsort(positions, kind="stable")
+    placed = np.clip(positions[order], 0.0, 1.0)
+    gap = min(gap, 1.0 / max(len(placed) - 1, 1))
+    for i in range(1, len(placed)):
+        placed[i] = max(placed[i], placed[i - 1] + gap)
+    if len(placed):
+        placed[-1] = min(placed[-1], 1.0)
+    for i in range(len(placed) - 2, -1, -1):
+        placed[i] = min(placed[i], placed[i + 1] - gap)
+    out = np.empty_like(placed)
+    out[order] = placed
+    return out
+
+
+def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> None:
+    """Each pick's number in a column right of the axes, joined to its design by a thin line:
+    numbers never overlap, however close the designs lie."""
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    where = points.drop_duplicates("design_id").set_index("design_id")
+    rows = numbers[numbers["design_id"].isin(where.index)]
+    if rows.empty:
+        return
+    px = where.loc[rows["design_id"], x].to_numpy(float)
+    py = where.loc[rows["design_id"], y].to_numpy(float)
+    ty = spread((py - y0) / (y1 - y0), gap=0.07)
+    for (_, row), xi, yi, ti in zip(rows.iterrows(), px, py, ty, strict=True):
+        colour = colours.get(where.loc[row["design_id"], "rule"], "black")
+        ax.annotate(row["number"], (xi, yi), xytext=(1.02, ti), textcoords="axes fraction",
+                    fontsize=7, va="center", color=colour, annotation_clip=False,
+                    arrowprops=dict(arrowstyle="-", color=colour, linewidth=0.5, alpha=0.7))
+    ax.set(xlim=(x0, x1), ylim=(y0, y1))
 
 
 def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed.
+    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed. The
+    diagonal holds each objective's histogram over the Pareto set; rows share their y axis, so
+    every row's objective is labelled on the left, every column's at the bottom.
 
     The front figures have fixed labels too, so they use fixed margins like `traces`.
     """
     m = len(keys)
     size = max(2.6 * m, 5.0)
     classes, points = _classes(wide), _pick_points(wide, picks)
+    front = wide[wide["front"] & (wide["status"] == "ok")]
     with matplotlib.rc_context(STYLE):
         fig = new_figure(size, size, layout=None)
-        fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.3, hspace=0.3)
-        axes = np.atleast_2d(fig.subplots(m, m, squeeze=False))
+        fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.12, hspace=0.12)
+        axes = np.atleast_2d(fig.subplots(m, m, squeeze=False, sharex="col", sharey="row"))
         for i, y in enumerate(keys):
             for j, x in enumerate(keys):
                 ax = axes[i, j]
-                if i == j:
-                    ax.hist(classes["Pareto front"][x].dropna(), bins=12,
-                            color=PARETO_COLOUR, alpha=0.8)
-                    ax.set_ylabel("Pareto designs" if j == 0 else "")
-                    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-                else:
-                    _scatter(ax, classes, points, colours, x, y, annotate=False)
-                    ax.set_ylabel(label(y) if j == 0 else "")
+                if i != j:
+                    _scatter(ax, classes, points, colours, x, y)
+                ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
+        for i, key in enumerate(keys):  # histograms on their own count scale, no ticks
+            hist = axes[i, i].twinx()
+            hist.hist(front[key].dropna(), bins=12, color=PARETO_COLOUR, alpha=0.8)
+            hist.set_yticks([])
+            hist.grid(False)
         handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
         fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
     return fig
@@ -129,17 +185,26 @@ def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """The 2-D fronts in objective pairs, each pick labelled with its rule name."""
+    """The 2-D fronts in objective pairs; each picked design numbered in a column beside the
+    axes (`_callouts`), the numbers explained below the plots."""
     pairs = paper_pairs(keys)
     classes, points = _classes(wide), _pick_points(wide, picks)
+    numbers = pick_numbers(points)
+    key_rows = max(len(numbers), 1)
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(5.2 * len(pairs), 4.6, layout=None)
-        fixed_margins(fig, 0.75, 0.2, 0.6, 0.55, wspace=0.25, hspace=0.0)
+        fig = new_figure(5.6 * len(pairs), 4.6 + 0.16 * key_rows, layout=None)
+        fixed_margins(fig, 0.75, 0.45, 0.6, 0.55 + 0.16 * key_rows, wspace=0.35, hspace=0.0)
         for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
-            _scatter(ax, classes, points, colours, x, y, annotate=True)
+            _scatter(ax, classes, points, colours, x, y)
+            _callouts(ax, points, numbers, colours, x, y)
             ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = fig.axes[0].get_legend_handles_labels()
         fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
+        lines = [f"{r.number}  design {r.design_id}: {r.rules}" for r in numbers.itertuples()]
+        if numbers["number"].str.endswith("*").any():
+            lines.append("*  did not reach a test's reference speed")
+        fig.text(0.75 / fig.get_figwidth(), 0.08 / fig.get_figheight(), "\n".join(lines),
+                 fontsize=7, va="bottom", linespacing=1.35)
     return fig
 
 

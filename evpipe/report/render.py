@@ -41,9 +41,10 @@ class Helper:
     tmp: Path
 
 
-def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple) -> None:
-    """Draw one figure and write it as PNG and SVG."""
-    save(make(*args), out_dir, name)
+def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
+         svg: bool = False) -> None:
+    """Draw one figure and write it as PNG (and SVG)."""
+    save(make(*args), out_dir, name, svg)
 
 
 @contextmanager
@@ -77,14 +78,15 @@ def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
 
 
 def draw_all(out_dir: Path, jobs: Sequence[Job], helper_jobs: Sequence[Job],
-             helper: Helper | None) -> None:
+             helper: Helper | None, svg: bool = False) -> None:
     """Draw `jobs` here and `helper_jobs` in the helper meanwhile (here when it fails)."""
-    handed = helper is not None and bool(helper_jobs) and _hand(helper, out_dir, helper_jobs)
+    handed = helper is not None and bool(helper_jobs) and _hand(helper, out_dir, helper_jobs,
+                                                                 svg)
     for job in jobs:
-        draw(out_dir, *job)
+        draw(out_dir, *job, svg=svg)
     if not (handed and _finished(helper)):
         for job in helper_jobs:
-            draw(out_dir, *job)
+            draw(out_dir, *job, svg=svg)
 
 
 def _cores() -> int:
@@ -107,10 +109,11 @@ def _start(tmp: Path) -> Helper | None:
     return Helper(process, tmp)
 
 
-def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job]) -> bool:
+def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
     """Give the helper its jobs; False when it is already gone."""
     path = helper.tmp / "jobs.pkl"
-    path.write_bytes(pickle.dumps((str(out_dir), list(jobs)), protocol=pickle.HIGHEST_PROTOCOL))
+    path.write_bytes(pickle.dumps((str(out_dir), list(jobs), svg),
+                                  protocol=pickle.HIGHEST_PROTOCOL))
     try:
         helper.process.stdin.write(f"{path}\n".encode())
         helper.process.stdin.close()
@@ -134,9 +137,9 @@ def main() -> None:
     path = sys.stdin.readline().strip()
     if not path:
         return
-    out_dir, jobs = pickle.loads(Path(path).read_bytes())
+    out_dir, jobs, svg = pickle.loads(Path(path).read_bytes())
     for job in jobs:
-        draw(Path(out_dir), *job)
+        draw(Path(out_dir), *job, svg=svg)
 
 
 if __name__ == "__main__":

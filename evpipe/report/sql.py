@@ -118,8 +118,22 @@ def _margin(expr: str, low: float | None, high: float | None) -> str:
     return inside[0] if len(inside) == 1 else f"LEAST({', '.join(inside)})"
 
 
-def _design_rows_columns(variables, objectives, constraints, dialect: str) -> list[str]:
-    """SELECT list: design vector, objectives, then a margin per constraint."""
+def reached_name(test: str, speed_kmh: float) -> str:
+    """Column that says whether a design reached a test's reference speed."""
+    return f"reached {test} {speed_kmh:g} km/h"
+
+
+def _reached(test: str, speed_kmh: float, tolerance_kmh: float) -> str:
+    """'yes' / 'no': the test's top speed within `tolerance_kmh` of its reference speed."""
+    top = value_expr(f"{test}.max_speed_kmh", (), "")
+    return (f"CASE WHEN {top} IS NULL THEN NULL WHEN {top} < {speed_kmh - tolerance_kmh!r} "
+            f"THEN 'no' ELSE 'yes' END AS {ident(reached_name(test, speed_kmh))}")
+
+
+def _design_rows_columns(variables, objectives, constraints, dialect: str,
+                         references=(), tolerance_kmh: float = 0.0) -> list[str]:
+    """SELECT list: design vector, objectives, whether each reference speed was reached, then
+    a margin per constraint."""
     cols = ["d.design_id"]
     cols += [f"{value_expr(v, variables, dialect)} AS {ident(v)}" for v in variables]
     shown = set(variables)
@@ -127,6 +141,7 @@ def _design_rows_columns(variables, objectives, constraints, dialect: str) -> li
         if key not in shown:
             cols.append(f"{value_expr(key, variables, dialect)} AS {ident(key)}")
             shown.add(key)
+    cols += [_reached(test, speed, tolerance_kmh) for test, speed in references]
     for key, low, high in constraints:
         expr = value_expr(key, variables, dialect)
         cols.append(f"{_margin(expr, low, high)} AS {ident('margin ' + key)}")
@@ -136,11 +151,14 @@ def _design_rows_columns(variables, objectives, constraints, dialect: str) -> li
 _GROUP = "d.design_id, d.ns, d.np, d.emf, d.rg, d.params_json, d.battery_mass_kg"
 
 
-def selections_sql(run_id, rules, variables, objectives, constraints, dialect) -> str:
-    """Each selection with its design vector, objectives and constraint margins."""
+def selections_sql(run_id, rules, variables, objectives, constraints, dialect, references=(),
+                   tolerance_kmh: float = 0.0) -> str:
+    """Each selection with its design vector, objectives, reference speeds reached and
+    constraint margins."""
     order = " ".join(f"WHEN {literal(r)} THEN {i}" for i, r in enumerate(rules, start=1))
     rule_order = f"CASE s.rule {order} ELSE {len(rules) + 1} END" if rules else "1"
-    cols = _design_rows_columns(variables, objectives, constraints, dialect)
+    cols = _design_rows_columns(variables, objectives, constraints, dialect, references,
+                                tolerance_kmh)
     return (
         "SELECT s.rule, s.rank, " + ",\n  ".join(cols) + "\n"
         "FROM selections s JOIN designs d ON d.design_id = s.design_id\n"
@@ -151,16 +169,36 @@ def selections_sql(run_id, rules, variables, objectives, constraints, dialect) -
     )
 
 
-def front_sql(run_id, variables, objectives, constraints, dialect, computed_ids=None) -> str:
-    """Every design of the front, ordered by the first objective then design_id."""
-    cols = _design_rows_columns(variables, objectives, constraints, dialect)
-    first = ident(objectives[0]) if objectives and objectives[0] not in variables else "d.ns"
+def group_keys(bins, variables, dialect: str) -> list[str]:
+    """Expressions equal for near-duplicate designs: integer variables as they are, each real
+    variable binned to 1 % of its range (`bins`: (name, low, high, is_integer))."""
+    keys = []
+    for name, low, high, integer in bins:
+        expr = value_expr(name, variables, dialect)
+        keys.append(expr if integer else
+                    f"ROUND(CAST(({expr} - ({low!r})) * {100.0 / (high - low)!r} AS {DOUBLE}))")
+    return keys
+
+
+def front_sql(run_id, variables, objectives, constraints, dialect, computed_ids=None,
+              references=(), tolerance_kmh: float = 0.0, bins=()) -> str:
+    """The Pareto set with near-duplicates grouped (`group_keys`): one row per group, its first
+    design, and `group_size`; ordered by the first objective then design_id."""
+    cols = _design_rows_columns(variables, objectives, constraints, dialect, references,
+                                tolerance_kmh)
+    first = ident(objectives[0]) if objectives and objectives[0] not in variables else '"ns"'
+    partition = ", ".join(group_keys(bins, variables, dialect)) or "d.design_id"
+    names = [c.rsplit(" AS ", 1)[-1] for c in cols]
     return (
-        "SELECT " + ",\n  ".join(cols) + "\n"
-        "FROM designs d LEFT JOIN metrics m ON m.design_id = d.design_id\n"
-        f"WHERE d.design_id IN {in_set(run_id, computed_ids)}\n"
-        f"GROUP BY {_GROUP}\n"
-        f"ORDER BY {first}, d.design_id"
+        "SELECT " + ", ".join(["t.design_id", "t.group_size", *[f"t.{n}" for n in names[1:]]])
+        + "\nFROM (\n  SELECT " + ",\n    ".join(cols) + ",\n"
+        f"    COUNT(*) OVER (PARTITION BY {partition}) AS group_size,\n"
+        f"    ROW_NUMBER() OVER (PARTITION BY {partition} ORDER BY d.design_id) AS member\n"
+        "  FROM designs d LEFT JOIN metrics m ON m.design_id = d.design_id\n"
+        f"  WHERE d.design_id IN {in_set(run_id, computed_ids)}\n"
+        f"  GROUP BY {_GROUP}\n"
+        ") t WHERE t.member = 1\n"
+        f"ORDER BY t.{first}, t.design_id"
     )
 
 

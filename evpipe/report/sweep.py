@@ -204,19 +204,22 @@ def _jobs_frame(jobs: pd.DataFrame, labels: dict[str, str]) -> pd.DataFrame:
     return pd.concat([head.iloc[:, :2], swept(jobs["overrides"]), head.iloc[:, 2:]], axis=1)
 
 
-def _front_blocks(fronts: dict, keys, picks: pd.DataFrame, out: Path) -> list:
-    """The fronts figure (saved next to the page), or why there is none."""
+def _front_blocks(fronts: dict, keys, picks: pd.DataFrame, out: Path, svg: bool) -> list:
+    """The fronts figure (saved next to the page, PNG and with `svg` SVG), or why there is
+    none."""
     for old in out.glob("fronts.*"):
         old.unlink()
     if len(keys) < 2 or not fronts:
         return [Para("No figure: the jobs share fewer than two objectives or have no front.")]
-    figures.save(fronts_figure(fronts, keys, picks), out, "fronts")
+    figures.save(fronts_figure(fronts, keys, picks), out, "fronts", svg)
     return [FigureRef("fronts", "Pareto set of every job on the objective pairs (as the "
-                      "paper's Fig. 18); each job's rule picks ringed")]
+                      "paper's Fig. 18); each job's rule picks ringed", svg)]
 
 
-def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "reports") -> Path:
-    """Write the sweep's comparison page from the database alone; returns index.html's path."""
+def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "reports",
+                       out_dir: Path | str | None = None, svg: bool = False) -> Path:
+    """Write the sweep's comparison page into <out_root>/sweeps/<sweep>/ (or `out_dir`) from the
+    database alone; returns index.html's path."""
     jobs = load_jobs(store, sweep_dir)
     labels = job_labels(jobs)
     keys = _common_objectives(jobs["cfg"])
@@ -233,18 +236,19 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
     picks.insert(1, "job", [labels[r] for r in picks["run_id"]])
     fronts = _fronts(store, jobs, {rid: w for rid, (w, _) in loaded.items()}, labels, keys)
 
-    out = Path(out_root) / "sweeps" / "_".join(Path(sweep_dir).parts[-2:])
+    out = Path(out_dir) if out_dir else Path(out_root) / "sweeps" / "_".join(
+        Path(sweep_dir).parts[-2:])
     out.mkdir(parents=True, exist_ok=True)
     blocks = [
         Heading(1, f"evpipe sweep report: {sweep_dir}"),
         Para(f"{len(jobs)} job(s) of the multirun in {sweep_dir}, read from {store.db.label}. "
              "Swept overrides are those that differ between the jobs' runs.overrides. Each "
-             "job's own report: python -m evpipe.report run=<run_id>."),
+             "job's own report: evpipe-report run=<run_id>."),
         Heading(2, "Jobs", "jobs"),
         Table("table-jobs", "Jobs: swept overrides (parsed from runs.overrides) and designs "
               "evaluated", jobs_sql(sweep_dir), _jobs_frame(jobs, labels)),
         Heading(2, "Pareto fronts", "fronts"),
-        *_front_blocks(fronts, keys, picks, out),
+        *_front_blocks(fronts, keys, picks, out, svg),
         Table("table-ranges", "Ranges over each job's stored Pareto set (like the paper's "
               "Table 2): the query's MIN/MAX columns, one column per job", ranges,
               _ranges_frame(store.read_sql(ranges), ranged, labels)),

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 
 from evpipe.decision import DecisionError, select
 from evpipe.report import figures, sql
-from evpipe.report.data import RunData, Table, load
+from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
 from evpipe.report.render import Job, draw_all, helper_process, split
@@ -45,15 +45,20 @@ def tables(store, data: RunData) -> dict[str, Table]:
     objectives = [o.key for o in data.objectives]
     keys = list(dict.fromkeys([*data.variables, *objectives, *(c[0] for c in data.constraints)]))
     spec = (data.variables, objectives, data.constraints, dialect)
+    speeds = {"references": data.references, "tolerance_kmh": REFERENCE_TOLERANCE_KMH}
     queries = {
         "run": ("Run record", sql.run_sql(rid)),
         "counts": ("Designs evaluated", sql.counts_sql(rid)),
         "ranges": ("Ranges over the Pareto set (like the paper's Table 2)",
                    sql.ranges_sql(rid, keys, data.variables, dialect, data.computed_ids)),
-        "selections": ("Selections: design vector, objectives and constraint margins "
-                       "(margin < 0: violated)", sql.selections_sql(rid, data.rules, *spec)),
-        "front": ("Every design of the Pareto set",
-                  sql.front_sql(rid, *spec, computed_ids=data.computed_ids)),
+        "selections": ("Selections: design vector, objectives, reference speeds reached and "
+                       "constraint margins (margin < 0: violated)",
+                       sql.selections_sql(rid, data.rules, *spec, **speeds)),
+        "front": ("The Pareto set, near-duplicates grouped (same integer variables, real "
+                  "variables in the same 1 % of their range): one row per group, its first "
+                  "design and the group's size",
+                  sql.front_sql(rid, *spec, computed_ids=data.computed_ids, bins=data.bins,
+                                **speeds)),
     }
     if not data.generations.empty:
         queries["generations"] = ("Generations", sql.generations_sql(rid))
@@ -71,6 +76,29 @@ def _unpicked(data: RunData) -> list[str]:
         return [f"decision rule {r!r}: {exc}" for r in missing]
     messages = rows.drop_duplicates("rule").set_index("rule")["message"]
     return [messages.get(r) or f"decision rule {r!r}: no selection stored" for r in missing]
+
+
+def _misses(frame: pd.DataFrame, test: str) -> pd.Series:
+    return frame["below_reference"].map(lambda tests: test in tests.split(", "))
+
+
+def _reference_notes(data: RunData) -> list[str]:
+    """How many Pareto designs and picks did not reach a test's reference speed."""
+    notes = []
+    front, picked = data.front, data.wide[data.wide["design_id"].isin(data.selections["design_id"])]
+    for test, speed in data.references:
+        short = _misses(front, test)
+        if not short.any():
+            continue
+        ids = sorted(int(i) for i in picked.loc[_misses(picked, test), "design_id"])
+        notes.append(
+            f"{int(short.sum())} of {len(front)} Pareto designs do not reach {speed:g} km/h in "
+            f"the {test} test (top speed more than {REFERENCE_TOLERANCE_KMH:g} km/h below it; "
+            f"column '{sql.reached_name(test, speed)}', marked in the figures): what they save "
+            "in that test partly comes from driving slower. "
+            + (f"Picks among them: design {', '.join(map(str, ids))}." if ids else
+               "No pick is among them."))
+    return notes
 
 
 def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
@@ -123,7 +151,8 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
              f"{run['evpipe_version']}. The Pareto set is {front}. Objectives: "
              + ", ".join(f"{o.sense} {o.key}" for o in data.objectives) + "."),
         Heading(2, "Run", "run"), tabs["run"], tabs["counts"],
-        Heading(2, "Pareto front", "front"), *front_figs, tabs["ranges"],
+        Heading(2, "Pareto front", "front"), *[Para(n) for n in _reference_notes(data)],
+        *front_figs, tabs["ranges"],
         Heading(2, "Selections", "selections"), tabs["selections"],
         *[Para(note) for note in _unpicked(data)],
         Heading(2, "Traces of the selected designs", "traces"),
@@ -140,21 +169,24 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
     return blocks
 
 
-def write_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
-    """Write reports/<experiment>/<run_id>/ (index.html, report.md, figures as PNG and SVG)
-    from the database alone; returns the path of index.html."""
+def write_report(store, run_id: str, out_root: Path | str = "reports",
+                 out_dir: Path | str | None = None, svg: bool = False) -> Path:
+    """Write <out_root>/<experiment>/<run_id>/, or `out_dir` when given (index.html, report.md,
+    figures as PNG, and SVG with `svg`) from the database alone; returns index.html's path."""
     with helper_process() as helper:  # it starts up while the database is read
         with store.session():  # every read in one open of the database
             data = load(store, run_id)
             tabs = tables(store, data)
-        out = report_dir(out_root, data.run["experiment"], run_id)
+        out = Path(out_dir) if out_dir else report_dir(out_root, data.run["experiment"], run_id)
         out.mkdir(parents=True, exist_ok=True)
         for pattern in OUTPUTS:
             for old in out.glob(pattern):
                 old.unlink()
         figs, jobs = _figures(data)
         trace_figs, trace_jobs = _trace_figures(data)
-        draw_all(out, *split(jobs + trace_jobs), helper)  # about half in the helper meanwhile
+        draw_all(out, *split(jobs + trace_jobs), helper, svg)  # about half in the helper
+    for ref in [*figs.values(), *trace_figs]:
+        ref.svg = svg
     blocks = _blocks(data, tabs, figs, trace_figs)
     title = f"evpipe report {data.run['experiment']} {run_id}"
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
