@@ -128,8 +128,7 @@ def test_report_files_html_links_and_figures(study):
             assert "://" not in ref and (out / ref).is_file(), ref
     names = {p.stem for p in out.glob("*.png")}
     assert {"front_matrix", "fronts_2d", "parallel", "convergence"} <= names
-    traced = {f"trace_{int(i)}" for i in picks["design_id"].dropna().unique()}
-    assert traced <= names
+    assert picks["design_id"].notna().any() and "traces" in names  # every pick, one figure
     for png in out.glob("*.png"):
         assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
         svg = png.with_suffix(".svg")

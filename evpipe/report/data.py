@@ -26,6 +26,7 @@ class Table:
     title: str
     sql: str
     frame: pd.DataFrame
+    vertical: bool = False  # one row shown as field / value pairs (a record, not a list)
 
 
 @dataclass

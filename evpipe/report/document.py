@@ -37,6 +37,8 @@ class FigureRef:
 
 def _cells(table: Table) -> tuple[list[str], list[list[str]]]:
     frame = table.frame
+    if table.vertical and len(frame) == 1:
+        return ["field", "value"], [[str(c), fmt(v)] for c, v in frame.iloc[0].items()]
     return [str(c) for c in frame.columns], [[fmt(v) for v in row] for row in frame.itertuples(
         index=False, name=None)]
 
@@ -78,8 +80,8 @@ body { font-family: system-ui, sans-serif; max-width: 1200px; margin: 1em auto; 
          border: 1px solid #ddd; }
 table { border-collapse: collapse; font-size: 0.85em; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; vertical-align: top; }
-th { background: #f0f0f0; position: sticky; top: 0; max-width: 9em; overflow-wrap: anywhere; }
-td { max-width: 28em; overflow-wrap: anywhere; }
+th { background: #f0f0f0; position: sticky; top: 0; max-width: 12em; overflow-wrap: break-word; }
+td { max-width: 28em; overflow-wrap: break-word; }
 td:first-child, th:first-child { text-align: left; }
 figure { margin: 1em 0; }
 figure img { max-width: 100%; border: 1px solid #eee; }

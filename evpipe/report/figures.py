@@ -81,13 +81,13 @@ _CLASS_STYLE = {
 }
 
 
-def _pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
+def pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
     """The selected designs' rows with their rule (one row per rule and design)."""
     return picks[["rule", "design_id"]].merge(wide, on="design_id", how="inner")
 
 
 def _scatter(ax, classes, points, colours, x: str, y: str) -> None:
-    """One objective pair: design classes (`_classes`), then each rule's pick (`_pick_points`)
+    """One objective pair: design classes (`_classes`), then each rule's pick (`pick_points`)
     as a ring in its colour."""
     for name, rows in classes.items():
         ax.scatter(rows[x], rows[y], label=name, rasterized=len(rows) > 500, **_CLASS_STYLE[name])
@@ -145,15 +145,16 @@ def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> Non
 
 
 def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed. The
-    diagonal holds each objective's histogram over the Pareto set; rows share their y axis, so
-    every row's objective is labelled on the left, every column's at the bottom.
+    """Every pair of objectives (lower triangle): infeasible, feasible and Pareto designs,
+    picks ringed. The diagonal holds each objective's histogram over the Pareto set; rows share
+    their y axis, so every row's objective is labelled on the left, every column's at the
+    bottom.
 
     The front figures have fixed labels too, so they use fixed margins like `traces`.
     """
     m = len(keys)
     size = max(2.6 * m, 5.0)
-    classes, points = _classes(wide), _pick_points(wide, picks)
+    classes, points = _classes(wide), pick_points(wide, picks)
     front = wide[wide["front"] & (wide["status"] == "ok")]
     with matplotlib.rc_context(STYLE):
         fig = new_figure(size, size, layout=None)
@@ -162,17 +163,24 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
         for i, y in enumerate(keys):
             for j, x in enumerate(keys):
                 ax = axes[i, j]
+                if j > i:  # the upper triangle mirrors the lower one
+                    ax.set_visible(False)
+                    continue
                 if i != j:
                     _scatter(ax, classes, points, colours, x, y)
                 ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
+        if m > 1:  # the first row and the last column hold only a histogram: the objective's
+            axes[0, 0].set_ylim(axes[-1, 0].get_xlim())  # range comes from the scatters
+            axes[-1, -1].set_xlim(axes[-1, 0].get_ylim())
         for i, key in enumerate(keys):  # histograms on their own count scale, no ticks
             hist = axes[i, i].twinx()
             hist.hist(front[key].dropna(), bins=12, color=PARETO_COLOUR, alpha=0.8)
             hist.set_yticks([])
             hist.grid(False)
-        handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
+        handles, names = axes[1 if m > 1 else 0, 0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="upper right", ncols=2,
+                   bbox_to_anchor=(1 - 0.15 / size, 1 - 0.55 / size))
     return fig
 
 
@@ -188,7 +196,7 @@ def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
     """The 2-D fronts in objective pairs; each picked design numbered in a column beside the
     axes (`_callouts`), the numbers explained below the plots."""
     pairs = paper_pairs(keys)
-    classes, points = _classes(wide), _pick_points(wide, picks)
+    classes, points = _classes(wide), pick_points(wide, picks)
     numbers = pick_numbers(points)
     key_rows = max(len(numbers), 1)
     with matplotlib.rc_context(STYLE):
@@ -223,7 +231,7 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
             rows, colors=PARETO_COLOUR, alpha=0.35, linewidths=0.8, zorder=Line2D.zorder,
             capstyle=matplotlib.rcParams["lines.solid_capstyle"],
             joinstyle=matplotlib.rcParams["lines.solid_joinstyle"]))
-        picked = _pick_points(front, picks)
+        picked = pick_points(front, picks)
         for rule, rows in picked.groupby("rule", sort=False):
             pos = front.index[front["design_id"].isin(rows["design_id"])]
             for row in scaled.loc[pos].to_numpy():
@@ -261,39 +269,41 @@ def convergence(generations: pd.DataFrame) -> Figure:
     return fig
 
 
-#: rows of a trace figure: (column, legend name, line style) per channel.
-TRACE_ROWS = (
-    (("speed_ref_kmh", "reference", "--"), ("speed_kmh", "actual", "-")),
-    (("soc", "SoC", "-"),),
-    (("torque_nm", "motor torque", "-"),),
-    (("power_kw", "battery power", "-"),),
-)
-TRACE_LABELS = ("speed (km/h)", "state of charge (–)", "motor torque (N·m)", "battery power (kW)")
+#: rows of the trace figure: (column, y label) per channel.
+TRACE_ROWS = (("speed_kmh", "speed (km/h)"), ("soc", "state of charge (–)"),
+              ("torque_nm", "motor torque (N·m)"), ("power_kw", "battery power (kW)"))
 
 
-def traces(trace: pd.DataFrame, title: str) -> Figure:
-    """Per scenario (column): reference and actual speed, SoC, motor torque, battery power.
+def traces(picked: Sequence[tuple[str, str, pd.DataFrame]]) -> Figure:
+    """Per scenario (column): speed (with the reference), SoC, motor torque and battery power
+    (rows) of every picked design, one colour each; `picked` holds (legend label, colour,
+    trace) per design. One figure for all picks: the same axes serve every design.
 
     Its labels are fixed, so fixed margins replace the constrained layout, which took about
     half of the figure's time.
     """
-    scenarios = list(dict.fromkeys(trace["scenario"]))
+    scenarios = list(dict.fromkeys(s for _, _, t in picked for s in t["scenario"]))
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(max(4.0 * len(scenarios), 6.0), 8.5, layout=None)
-        fixed_margins(fig, 0.75, 0.15, 0.6, 0.5, wspace=0.22, hspace=0.12)
+        legend_in = 0.2 * ((len(picked) + 2) // 2)  # two columns, the reference line too
+        fig = new_figure(max(4.0 * len(scenarios), 8.0), 8.2 + legend_in, layout=None)
+        fixed_margins(fig, 0.75, 0.15, 0.35 + legend_in, 0.5, wspace=0.22, hspace=0.12)
         axes = fig.subplots(len(TRACE_ROWS), len(scenarios), squeeze=False, sharex="col")
         for j, scen in enumerate(scenarios):
-            rows = trace[trace["scenario"] == scen]
-            for i, channels in enumerate(TRACE_ROWS):
-                ax = axes[i, j]
-                for col, name, style in channels:
-                    if col == "speed_ref_kmh" and not rows[col].abs().gt(0).any():
-                        continue  # full-demand tests (acceleration) follow no reference
-                    ax.plot(rows["time_s"], rows[col], style, linewidth=1.0, label=name)
-                ax.set_ylabel(TRACE_LABELS[i] if j == 0 else "")
-                if len(channels) > 1:
-                    ax.legend(loc="best", fontsize=7)
+            reference = None
+            for name, colour, trace in picked:
+                rows = trace[trace["scenario"] == scen]
+                if reference is None and rows["speed_ref_kmh"].abs().gt(0).any():
+                    reference = rows  # full-demand tests (acceleration) follow no reference
+                for i, (col, _) in enumerate(TRACE_ROWS):
+                    axes[i, j].plot(rows["time_s"], rows[col], color=colour, linewidth=0.9,
+                                    label=name)
+            if reference is not None:
+                axes[0, j].plot(reference["time_s"], reference["speed_ref_kmh"], "--",
+                                color="black", linewidth=0.8, label="reference speed")
+            for i, (_, ylabel) in enumerate(TRACE_ROWS):
+                axes[i, j].set_ylabel(ylabel if j == 0 else "")
             axes[0, j].set_title(scen)
             axes[-1, j].set_xlabel("time (s)")
-        fig.suptitle(title)
+        handles, names = axes[0, -1].get_legend_handles_labels()
+        fig.legend(handles, names, loc="upper center", ncols=2, fontsize=7.5, frameon=False)
     return fig

@@ -62,7 +62,7 @@ def helper_process() -> Iterator[Helper | None]:
 
 #: Relative drawing time of a figure (PNG + SVG, measured on a 100 x 100 study's report), by
 #: the function that draws it; what is not listed counts as 1.
-DRAW_COST = {"scatter_matrix": 2.0, "traces": 1.0, "parallel": 0.5, "fronts_2d": 0.5,
+DRAW_COST = {"scatter_matrix": 2.0, "traces": 1.6, "parallel": 0.5, "fronts_2d": 0.5,
              "convergence": 0.2}
 HELPER_START = 1.0  # the helper's interpreter start that the database read does not hide
 

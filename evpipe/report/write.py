@@ -62,7 +62,8 @@ def tables(store, data: RunData) -> dict[str, Table]:
     }
     if not data.generations.empty:
         queries["generations"] = ("Generations", sql.generations_sql(rid))
-    return {k: Table(f"table-{k}", t, q, store.read_sql(q)) for k, (t, q) in queries.items()}
+    return {k: Table(f"table-{k}", t, q, store.read_sql(q), vertical=k == "run")
+            for k, (t, q) in queries.items()}
 
 
 def _unpicked(data: RunData) -> list[str]:
@@ -113,7 +114,8 @@ def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
 
     if (data.wide["status"] == "ok").any() and len(keys) > 1:
         add("front_matrix", figures.scatter_matrix, (data.wide, keys, picks, colours),
-            "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule")
+            "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule; "
+            "diagonal: histogram of each objective over the Pareto set")
         add("fronts_2d", figures.fronts_2d, (data.wide, keys, picks, colours),
             "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks labelled")
     if not data.front.empty:
@@ -128,16 +130,24 @@ def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
 
 
 def _trace_figures(data: RunData) -> tuple[list[FigureRef], list[Job]]:
-    """One time-series figure per selected design with stored traces: references and jobs."""
-    refs, jobs = [], []
-    for design_id, trace in data.traces.items():
-        names = ", ".join(_labels(data.selections[data.selections["design_id"] == design_id]))
-        row = data.wide.set_index("design_id").loc[design_id]
-        vector = ", ".join(f"{v}={row[v]:.4g}" for v in data.variables)
-        name = f"trace_{design_id}"
-        jobs.append((name, figures.traces, (trace, f"design {design_id} ({names}): {vector}")))
-        refs.append(FigureRef(name, f"Time series of design {design_id}, picked by {names}"))
-    return refs, jobs
+    """One figure with the time series of every selected design that has stored traces,
+    numbered as in the 2-D fronts: its reference and the job that draws it."""
+    picks, colours = _picks(data)
+    points = figures.pick_points(data.wide, picks)
+    wide = data.wide.set_index("design_id")
+    picked = []
+    for row in figures.pick_numbers(points).itertuples():
+        if row.design_id not in data.traces:
+            continue
+        vector = " ".join(f"{v}={wide.loc[row.design_id, v]:.3g}" for v in data.variables)
+        colour = colours[row.rules.split(", ")[0]]
+        picked.append((f"{row.number}  design {row.design_id} ({row.rules}) {vector}", colour,
+                       data.traces[row.design_id]))
+    if not picked:
+        return [], []
+    caption = ("Time series of the selected designs (reference and actual speed, SoC, motor "
+               "torque, battery power per scenario), numbered as in the 2-D fronts")
+    return [FigureRef("traces", caption)], [("traces", figures.traces, (picked,))]
 
 
 def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list) -> list:
