@@ -308,3 +308,16 @@ def test_cli_latest_prefers_the_newest_optimisation_and_says_so(study, tmp_path,
     said = capsys.readouterr()
     assert f"run=latest: {run_id} (experiment tiny, mode optimize, finished" in said.err
     assert Path(said.out.strip()) == tmp_path / "latest" / "index.html"
+
+
+def test_cli_says_it_wrote_the_picks_into_the_database(tmp_path, capsys):
+    db = tmp_path / "picks.duckdb"
+    with Store(f"duckdb:///{db}") as store:
+        run_id = store_study(store, compose_cfg("unpicked"), sample())
+    assert main([f"run={run_id}", f"db={db}", f"out={tmp_path / 'r'}"]) == 0
+    err = capsys.readouterr().err
+    with Store(str(db), read_only=True) as store:
+        n = len(store.read_sql(f"SELECT * FROM selections WHERE run_id = '{run_id}'"))
+    assert n > 0
+    assert f"run {run_id} had no stored picks: applied its decision rules; wrote {n} pick(s)" in err
+    assert str(db) in err

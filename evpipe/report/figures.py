@@ -146,11 +146,13 @@ def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> Non
 
 def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
     """Every pair of objectives (lower triangle): infeasible, feasible and Pareto designs,
-    picks ringed. The diagonal holds each objective's histogram over the Pareto set; rows share
-    their y axis, so every row's objective is labelled on the left, every column's at the
-    bottom.
+    picks ringed. The diagonal holds each objective's histogram over the Pareto set, drawn in
+    the row's own scale; rows share their y axis and columns their x axis, so every row's
+    objective is labelled on the left, every column's at the bottom.
 
-    The front figures have fixed labels too, so they use fixed margins like `traces`.
+    The front figures have fixed labels too, so they use fixed margins like `traces`. Only the
+    axes drawn are made (no hidden upper triangle, no twin axes): axes and their ticks are
+    most of a figure's drawing time.
     """
     m = len(keys)
     size = max(2.6 * m, 5.0)
@@ -159,29 +161,44 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
     with matplotlib.rc_context(STYLE):
         fig = new_figure(size, size, layout=None)
         fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.12, hspace=0.12)
-        axes = np.atleast_2d(fig.subplots(m, m, squeeze=False, sharex="col", sharey="row"))
+        grid = fig.add_gridspec(m, m)
+        axes: dict[tuple[int, int], object] = {}
         for i, y in enumerate(keys):
-            for j, x in enumerate(keys):
-                ax = axes[i, j]
-                if j > i:  # the upper triangle mirrors the lower one
-                    ax.set_visible(False)
-                    continue
+            for j, x in enumerate(keys[: i + 1]):
+                ax = axes[i, j] = fig.add_subplot(
+                    grid[i, j], sharex=axes.get((j, j)), sharey=axes.get((i, 0)))
                 if i != j:
                     _scatter(ax, classes, points, colours, x, y)
+                _few_ticks(ax)
                 ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
+                ax.label_outer()
         if m > 1:  # the first row and the last column hold only a histogram: the objective's
-            axes[0, 0].set_ylim(axes[-1, 0].get_xlim())  # range comes from the scatters
-            axes[-1, -1].set_xlim(axes[-1, 0].get_ylim())
-        for i, key in enumerate(keys):  # histograms on their own count scale, no ticks
-            hist = axes[i, i].twinx()
-            hist.hist(front[key].dropna(), bins=12, color=PARETO_COLOUR, alpha=0.8)
-            hist.set_yticks([])
-            hist.grid(False)
+            axes[0, 0].set_ylim(axes[m - 1, 0].get_xlim())  # range comes from the scatters
+            axes[m - 1, m - 1].set_xlim(axes[m - 1, 0].get_ylim())
+        for i, key in enumerate(keys):
+            _histogram(axes[i, i], front[key].dropna().to_numpy(float))
         handles, names = axes[1 if m > 1 else 0, 0].get_legend_handles_labels()
         fig.legend(handles, names, loc="upper right", ncols=2,
                    bbox_to_anchor=(1 - 0.15 / size, 1 - 0.55 / size))
     return fig
+
+
+def _few_ticks(ax, n: int = 5) -> None:
+    """At most `n` intervals per axis: fewer tick objects to make and draw."""
+    ax.xaxis.set_major_locator(MaxNLocator(n))
+    ax.yaxis.set_major_locator(MaxNLocator(n))
+
+
+def _histogram(ax, values: np.ndarray) -> None:
+    """A histogram of `values` filling the lower 90 % of the axes' y range (its counts have no
+    axis of their own: the y axis is the row's objective)."""
+    low, high = ax.get_ylim()
+    if len(values):
+        counts, edges = np.histogram(values, bins=12)
+        heights = low + 0.9 * (high - low) * counts / max(counts.max(), 1)
+        ax.stairs(heights, edges, baseline=low, fill=True, color=PARETO_COLOUR, alpha=0.8)
+    ax.set_ylim(low, high)
 
 
 def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
@@ -204,6 +221,7 @@ def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
         fixed_margins(fig, 0.75, 0.45, 0.6, 0.55 + 0.16 * key_rows, wspace=0.35, hspace=0.0)
         for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
             _scatter(ax, classes, points, colours, x, y)
+            _few_ticks(ax, 6)
             _callouts(ax, points, numbers, colours, x, y)
             ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = fig.axes[0].get_legend_handles_labels()
