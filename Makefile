@@ -29,9 +29,12 @@ bench: install
 lint: install
 	$(BIN)/ruff check evpipe tests benchmarks
 
-docs: install
-	$(BIN)/pip install -q -e '.[docs]'
-	$(BIN)/mkdocs build --strict
+$(VENV)/.docs: pyproject.toml | $(STAMP)
+	$(BIN)/pip install -q -e '.[$(EXTRAS),docs]'
+	touch $@
+
+docs: $(VENV)/.docs  # the documentation site, built into site/
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 clean:
 	rm -rf runs/* reports/* site/ .pytest_cache
