@@ -119,3 +119,18 @@ def test_shell_completion_completes_config_groups(site, tmp_path):
     out = _run(site, tmp_path, str(site / "bin" / "evpipe"), "-sc", "query=bash",
                COMP_LINE=line, COMP_POINT=str(len(line)))
     assert out.stdout.split() == ["motor.", "motor="], out.stderr
+
+
+def test_wheel_metadata_keeps_scale_out_tools_in_extras(site):
+    wheel = zipfile.ZipFile(site / "wheel")
+    meta = wheel.read(next(n for n in wheel.namelist() if n.endswith("METADATA"))).decode()
+    requires = [line.split(":", 1)[1].strip() for line in meta.splitlines()
+                if line.startswith("Requires-Dist:")]
+    core = [r for r in requires if "extra ==" not in r]
+    heavy = ("dask", "distributed", "psycopg", "hydra-joblib-launcher",
+             "hydra-submitit-launcher", "fastsim", "mkdocs")
+    assert not [r for r in core if r.lower().startswith(heavy)], core
+    assert all("<" in r for r in core), [r for r in core if "<" not in r]  # upper bounds
+    extras = {line.split(":", 1)[1].strip() for line in meta.splitlines()
+              if line.startswith("Provides-Extra:")}
+    assert {"dask", "postgres", "joblib", "slurm", "peers", "docs", "dev"} <= extras
