@@ -321,3 +321,10 @@ def test_cli_says_it_wrote_the_picks_into_the_database(tmp_path, capsys):
     assert n > 0
     assert f"run {run_id} had no stored picks: applied its decision rules; wrote {n} pick(s)" in err
     assert str(db) in err
+
+
+def test_cli_help(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith("`evpipe-report run=<run_id|latest>")

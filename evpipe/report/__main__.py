@@ -33,6 +33,9 @@ ALLOWED = {"run": None, "sweep": None, "db": DEFAULT_URL, "out": None, "name": N
 
 def parse(argv: list[str]) -> dict:
     """key=value arguments, with a one-line error for anything else."""
+    if any(arg in ("-h", "--help") for arg in argv):
+        print(__doc__.strip())
+        raise SystemExit(0)
     args = dict(ALLOWED)
     for arg in argv:
         key, sep, value = arg.partition("=")

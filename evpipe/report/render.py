@@ -60,20 +60,20 @@ def helper_process() -> Iterator[Helper | None]:
                 helper.process.wait()
 
 
-#: Relative drawing time of a figure (PNG + SVG, measured on a 100 x 100 study's report), by
-#: the function that draws it; what is not listed counts as 1.
-DRAW_COST = {"scatter_matrix": 2.0, "traces": 1.6, "parallel": 0.5, "fronts_2d": 0.5,
-             "convergence": 0.2}
-HELPER_START = 1.0  # the helper's interpreter start that the database read does not hide
+#: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
+#: the function that draws it; what is not listed counts as 0.5.
+DRAW_COST = {"scatter_matrix": 0.65, "traces": 1.0, "parallel": 0.35, "fronts_2d": 0.35,
+             "convergence": 0.15}
+HELPER_START = 0.4  # the helper's interpreter start that the database read does not hide
 
 
 def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
     """Jobs for this process and for the helper, of about equal drawing time (longest first)."""
     here, there, load = [], [], [0.0, HELPER_START]
-    for job in sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 1.0)):
+    for job in sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 0.5)):
         side = 0 if load[0] <= load[1] else 1
         (here, there)[side].append(job)
-        load[side] += DRAW_COST.get(job[1].__name__, 1.0)
+        load[side] += DRAW_COST.get(job[1].__name__, 0.5)
     return here, there
 
 
