@@ -47,7 +47,9 @@ def site(tmp_path_factory) -> Path:
 
 def _share_kernels(target: Path) -> None:
     """Copy the checkout's compiled kernels to where the installed package looks for them."""
-    evpipe.simulate(evpipe.load_config(), pd.DataFrame(POINTS))  # compiled here if not yet
+    cfg = evpipe.load_config()
+    evpipe.simulate(cfg, pd.DataFrame(POINTS), traces=True)  # compiled here if not yet
+    evpipe.simulate(cfg, pd.DataFrame(POINTS))
     locator = caching._CacheLocator  # NUMBA_CACHE_DIR/<folder name>_<sha1 of the folder path>
     here = _cache_folder()
     there = target / "evpipe" / "__pycache__" / here.name
@@ -99,6 +101,12 @@ def test_wheel_simulates_two_designs_from_outside_the_checkout(site, tmp_path):
     query = _run(site, tmp_path, str(site / "bin" / "evpipe-query"), "--db", "wheel.duckdb",
                  "--format", "csv", "SELECT count(*) AS n FROM designs")
     assert query.returncode == 0 and query.stdout.split() == ["n", "2"], query.stderr
+    report = _run(site, tmp_path, str(site / "bin" / "evpipe-report"), "run=latest",
+                  "db=wheel.duckdb", "out=report")
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert report.stdout.strip() == "report/index.html"
+    written = {p.name for p in (tmp_path / "report").iterdir()}
+    assert {"index.html", "report.md", "traces.png"} <= written
 
 
 def test_help_says_what_evpipe_is_and_lists_modes_groups_commands(site, tmp_path):

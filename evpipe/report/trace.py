@@ -37,8 +37,8 @@ def select_and_trace(cfg: DictConfig, store, run_id: str) -> pd.DataFrame:
             if status != "ok":
                 log.warning("design %d failed when traced: %s", design_id,
                             res.designs.loc[row, "failure_reason"])
-            trace = res.traces[res.traces["row"] == row].drop(columns="row")
+            trace = res.traces[res.traces["row"] == row]
             store.write_traces(design_id, trace)
-    log.info("selected %d design(s) by %d rule(s); traces stored", len(ids),
-             chosen["rule"].nunique())
+    log.info("selected %d design(s) by %d rule(s); picks and traces stored in %s", len(ids),
+             chosen["rule"].nunique(), store.db.label)
     return picks
