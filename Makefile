@@ -3,8 +3,8 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# What the test suite exercises: the scale-out extras too, so CI runs their tests.
-EXTRAS := dev,dask,postgres,joblib,slurm
+# What the test suite exercises: the scale-out extras and the docs too, so CI runs their tests.
+EXTRAS := dev,dask,postgres,joblib,slurm,docs
 
 .PHONY: install run test bench lint docs clean
 
@@ -29,11 +29,7 @@ bench: install
 lint: install
 	$(BIN)/ruff check evpipe tests benchmarks
 
-$(VENV)/.docs: pyproject.toml | $(STAMP)
-	$(BIN)/pip install -q -e '.[$(EXTRAS),docs]'
-	touch $@
-
-docs: $(VENV)/.docs  # the documentation site, built into site/
+docs: install  # the documentation site, built into site/
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 clean:

@@ -32,3 +32,6 @@ nav:
   - Output contract: output-contract.md
   - Project layout and tests: layout.md
   - Development history: development.md
+validation:
+  links:
+    anchors: warn     # with strict: a link to a missing heading fails the build

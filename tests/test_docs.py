@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, docs_page
+from tests.conftest import ROOT, docs_page, needs_extra
 
 
 def python_blocks(text: str) -> list[str]:
@@ -43,3 +46,13 @@ def test_python_api_page_runs_as_written(tmp_path, monkeypatch):
     assert ns["path"] == Path("reports") / "nedc_pareto" / ns["run_id"] / "index.html"
     assert (tmp_path / ns["path"]).is_file()
     assert set(ns["picks"]["rule"]) == set(ns["study"].decision)  # a pick or why none
+
+
+@needs_extra("docs", "mkdocs")
+def test_documentation_site_builds_strictly(tmp_path):
+    """Every page in the nav, every link and anchor resolves (`make docs`)."""
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d",
+                           str(tmp_path / "site")], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "site" / "python-api" / "index.html").is_file()
