@@ -235,7 +235,8 @@ def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
 
 
 def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Figure:
-    """Parallel coordinates of the Pareto set, each axis scaled to its range over the set."""
+    """Parallel coordinates of the Pareto set, each axis scaled to its range over the set;
+    designs below a test's reference speed in their own colour."""
     values = front[list(columns)].astype(float)
     low, high = values.min(), values.max()
     span = (high - low).replace(0, 1.0)
@@ -245,8 +246,11 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
         ax = fig.subplots()
         x = np.arange(len(columns))
         rows = np.stack(np.broadcast_arrays(x, scaled.to_numpy()), axis=-1)
+        below = (front["below_reference"].astype(bool).to_numpy() if "below_reference" in front
+                 else np.zeros(len(front), dtype=bool))
         ax.add_collection(LineCollection(  # one artist, drawn like a Line2D per design
-            rows, colors=PARETO_COLOUR, alpha=0.35, linewidths=0.8, zorder=Line2D.zorder,
+            rows, colors=np.where(below, BELOW_COLOUR, PARETO_COLOUR), alpha=0.35,
+            linewidths=0.8, zorder=Line2D.zorder,
             capstyle=matplotlib.rcParams["lines.solid_capstyle"],
             joinstyle=matplotlib.rcParams["lines.solid_joinstyle"]))
         picked = pick_points(front, picks)
@@ -260,10 +264,14 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
                         ha="center", fontsize=7)
             ax.annotate(f"{low[col]:.4g}", (i, 0.0), xytext=(0, -11), textcoords="offset points",
                         ha="center", fontsize=7)
-        ax.set_xticks(x, [label(c).replace(" (", "\n(") for c in columns], fontsize=7)
+        ax.set_xticks(x, [label(c).replace(": ", ":\n").replace(" (", "\n(") for c in columns],
+                      fontsize=7)
         ax.set(ylim=(-0.08, 1.08), yticks=[], ylabel="scaled to range over the Pareto set")
         handles, names = ax.get_legend_handles_labels()
         unique = dict(zip(names, handles, strict=True))
+        if below.any():
+            unique = {"Pareto design": Line2D([], [], color=PARETO_COLOUR), BELOW: Line2D(
+                [], [], color=BELOW_COLOUR), **unique}
         if unique:
             ax.legend(unique.values(), unique.keys(), loc="upper left", bbox_to_anchor=(1.01, 1))
     return fig

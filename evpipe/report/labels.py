@@ -33,7 +33,7 @@ SUFFIXES = (
 RULE_COLOURS = ("#d62728", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#bcbd22",
                 "#17becf", "#1f77b4")
 PARETO_COLOUR, FEASIBLE_COLOUR, INFEASIBLE_COLOUR = "#1f3a93", "#9ecae1", "#bdbdbd"
-BELOW_COLOUR = "#e6550d"  # Pareto designs that did not reach a test's reference speed
+BELOW_COLOUR = "#636363"  # Pareto designs that did not reach a test's reference speed
 
 
 def _split(key: str) -> tuple[str, str]:

@@ -117,7 +117,7 @@ def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
             "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule; "
             "diagonal: histogram of each objective over the Pareto set")
         add("fronts_2d", figures.fronts_2d, (data.wide, keys, picks, colours),
-            "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks labelled")
+            "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks numbered")
     if not data.front.empty:
         columns = list(dict.fromkeys([*data.variables, *keys]))
         add("parallel", figures.parallel,
