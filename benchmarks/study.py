@@ -7,14 +7,16 @@ What `make run` does after composing the config, in a temporary directory: open 
 results store (a DuckDB file, or `--db memory`), run the study, then `select_and_trace` and
 `write_report` (the report goes into the temporary directory). Prints the machine (cores, CPU,
 vector features, load), the hypervolume and feasible count every 10 generations, the time of
-each part, and one JSON line: {"benchmark": "study", ..., "wall_s": ..., "study_s": ...,
-"select_trace_s": ..., "report_s": ..., "machine": {...}}; `wall_s` is the whole thing.
+each part (wall and CPU time), and one JSON line: {"benchmark": "study", ..., "wall_s": ...,
+"study_s": ..., "select_trace_s": ..., "report_s": ..., "report_cpu_s": ..., "machine":
+{...}}; `wall_s` is the whole thing.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import tempfile
 import time
 
@@ -41,11 +43,24 @@ def _config(tmp: str, pop: int, n_gen: int, seed: int, optimizer: str, db: str):
 
 
 def _timed(parts: dict[str, float], name: str, fn, *args):
-    """Call fn(*args), adding its wall time to parts[name]."""
-    start = time.perf_counter()
+    """Call fn(*args); parts[name] is its wall time, parts[name + "_cpu"] the CPU time of this
+    process and of the child processes it waited for (the report's figure helper): a figure that
+    shows the work even when other processes share the cores."""
+    start, cpu = time.perf_counter(), _cpu_s()
     out = fn(*args)
     parts[name] = round(time.perf_counter() - start, 2)
+    parts[name.removesuffix("_s") + "_cpu_s"] = round(_cpu_s() - cpu, 2)
     return out
+
+
+def _number(value) -> float | None:
+    """A float, or None for a missing value (no feasible design yet: no hypervolume)."""
+    return None if value is None or value != value else float(value)
+
+
+def _cpu_s() -> float:
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
 
 
 def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "file",
@@ -72,8 +87,10 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "fi
         store.close()
     shown = gens[(gens["generation"] % 10 == 0) | (gens["generation"] == 1)]
     print(tabulate(shown, headers="keys", showindex=False, floatfmt=("g", "g", "g", "g", ".4f")))
-    print(tabulate([(k.removesuffix("_s"), v) for k, v in parts.items()]
-                   + [("whole", round(wall_s, 2))], headers=["part", "wall time (s)"]))
+    names = [k for k in parts if not k.endswith("_cpu_s")]
+    print(tabulate([(k.removesuffix("_s"), parts[k], parts[k.removesuffix("_s") + "_cpu_s"])
+                    for k in names] + [("whole", round(wall_s, 2), "")],
+                   headers=["part", "wall time (s)", "CPU time (s)"]))
     after = machine()
     print(f"1-min load before {before['load_avg_1min']}, after {after['load_avg_1min']} "
           f"(figures taken while the machine is busy are noisy)")
@@ -88,7 +105,7 @@ def run(pop: int, n_gen: int, seed: int, optimizer: str = "nsga2", db: str = "fi
         "evaluations": evaluations,
         "simulated": int(gens["n_new"].sum()),
         "pareto_designs": n_pareto,
-        "final_hypervolume": float(gens["hypervolume"].iloc[-1]),
+        "final_hypervolume": _number(gens["hypervolume"].iloc[-1]),
         "wall_s": round(wall_s, 2),
         **parts,
         "ms_per_design": round(1000 * parts["study_s"] / max(evaluations, 1), 2),
