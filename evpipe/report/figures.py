@@ -327,6 +327,7 @@ def traces(picked: Sequence[tuple[str, str, pd.DataFrame]]) -> Figure:
                 axes[0, j].plot(reference["time_s"], reference["speed_ref_kmh"], "--",
                                 color="black", linewidth=0.8, label="reference speed")
             for i, (_, ylabel) in enumerate(TRACE_ROWS):
+                _few_ticks(axes[i, j])
                 axes[i, j].set_ylabel(ylabel if j == 0 else "")
             axes[0, j].set_title(scen)
             axes[-1, j].set_xlabel("time (s)")

@@ -64,7 +64,7 @@ def helper_process() -> Iterator[Helper | None]:
 #: the function that draws it; what is not listed counts as 0.5.
 DRAW_COST = {"scatter_matrix": 0.65, "traces": 1.0, "parallel": 0.35, "fronts_2d": 0.35,
              "convergence": 0.15}
-HELPER_START = 0.4  # the helper's interpreter start that the database read does not hide
+HELPER_START = 0.8  # the helper's interpreter start (CPU s) that the database read does not hide
 
 
 def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
