@@ -1,4 +1,4 @@
-"""The command line: `python -m evpipe [+experiment=NAME] [overrides]` (Hydra).
+"""The command line: `evpipe [+experiment=NAME] [overrides]` (Hydra; also `python -m evpipe`).
 
 mode=simulate evaluates `design.points`; mode=optimize runs the study declared in `problem` and
 `optimizer`; mode=calibrate fits unspecified parameters (`calibration`); mode=reproduce compares
@@ -26,8 +26,6 @@ from evpipe.problem import Problem, design_points
 from evpipe.registry import Registry
 from evpipe.runinfo import output_dir, recorded_run
 
-#: The config tree ships inside the package (a checkout and a wheel alike).
-CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 
 def summary_table(wide: pd.DataFrame, labels: list[str]) -> str:
@@ -92,7 +90,7 @@ def run(cfg: DictConfig) -> str:
     return runner(cfg, store, output_dir())
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+@hydra.main(config_path="pkg://evpipe.conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: one-line errors for bad input, exit status 2."""
     try:

@@ -19,6 +19,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 from evpipe.report.labels import (
+    BELOW_COLOUR,
     FEASIBLE_COLOUR,
     INFEASIBLE_COLOUR,
     PARETO_COLOUR,
@@ -44,39 +45,49 @@ def fixed_margins(fig: Figure, left_in: float, right_in: float, top_in: float,
                         wspace=wspace, hspace=hspace)
 
 
-def save(fig: Figure, out_dir: Path, name: str) -> list[str]:
-    """Write `name`.png and `name`.svg (no timestamps, so reruns give the same files)."""
+def save(fig: Figure, out_dir: Path, name: str, svg: bool = True) -> list[str]:
+    """Write `name`.png and, with `svg`, `name`.svg (no timestamps: reruns give the same files)."""
     fig.savefig(out_dir / f"{name}.png", dpi=110, metadata={"Software": None})
+    if not svg:
+        return [f"{name}.png"]
     fig.set_layout_engine("none")  # keep the layout just computed: the SVG matches, and faster
     fig.savefig(out_dir / f"{name}.svg", metadata={"Date": None, "Creator": None})
     return [f"{name}.png", f"{name}.svg"]
 
 
+BELOW = "Pareto, below a reference speed"
+
+
 def _classes(wide: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """Designs that simulated, split into infeasible, feasible (off the front) and front."""
+    """Designs that simulated, split into infeasible, feasible (off the front), front, and the
+    front's designs that did not reach a test's reference speed (when there are any)."""
     ok = wide[wide["status"] == "ok"]
     feasible = ok["feasible"].fillna(False).astype(bool)
-    return {
+    below = ok["below_reference"].astype(bool) if "below_reference" in ok else False
+    classes = {
         "infeasible": ok[~feasible],
         "feasible": ok[feasible & ~ok["front"]],
-        "Pareto front": ok[ok["front"]],
+        "Pareto front": ok[ok["front"] & ~below],
+        BELOW: ok[ok["front"] & below],
     }
+    return {name: rows for name, rows in classes.items() if name != BELOW or len(rows)}
 
 
 _CLASS_STYLE = {
     "infeasible": dict(color=INFEASIBLE_COLOUR, marker="x", s=10, alpha=0.5, linewidths=0.7),
     "feasible": dict(color=FEASIBLE_COLOUR, marker="o", s=10, alpha=0.7, linewidths=0),
     "Pareto front": dict(color=PARETO_COLOUR, marker="o", s=18, linewidths=0),
+    BELOW: dict(color=BELOW_COLOUR, marker="v", s=22, linewidths=0),
 }
 
 
-def _pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
+def pick_points(wide: pd.DataFrame, picks: pd.DataFrame) -> pd.DataFrame:
     """The selected designs' rows with their rule (one row per rule and design)."""
     return picks[["rule", "design_id"]].merge(wide, on="design_id", how="inner")
 
 
-def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> None:
-    """One objective pair: design classes (`_classes`), then each rule's pick (`_pick_points`)
+def _scatter(ax, classes, points, colours, x: str, y: str) -> None:
+    """One objective pair: design classes (`_classes`), then each rule's pick (`pick_points`)
     as a ring in its colour."""
     for name, rows in classes.items():
         ax.scatter(rows[x], rows[y], label=name, rasterized=len(rows) > 500, **_CLASS_STYLE[name])
@@ -84,40 +95,110 @@ def _scatter(ax, classes, points, colours, x: str, y: str, annotate: bool) -> No
     for i, (rule, rows) in enumerate(groups):  # concentric rings: every rule stays visible
         ax.scatter(rows[x], rows[y], s=40 + 30 * (len(groups) - i), facecolors="none",
                    edgecolors=colours.get(rule, "black"), linewidths=1.4, label=rule, zorder=3)
-    if annotate:
-        for k, ((px, py), rows) in enumerate(points.groupby([x, y], sort=False)):
-            ax.annotate(", ".join(rows["rule"]), (px, py), xytext=(8, 8 - 18 * (k % 2)),
-                        fontsize=7, textcoords="offset points",
-                        color=colours.get(rows["rule"].iloc[0]))
+
+
+def pick_numbers(points: pd.DataFrame) -> pd.DataFrame:
+    """One row per picked design: its number (1, 2, ... in pick order), its rules, and a `*`
+    when it did not reach a reference speed."""
+    rows = []
+    for k, (design_id, picks) in enumerate(points.groupby("design_id", sort=False), start=1):
+        below = bool(picks["below_reference"].iloc[0]) if "below_reference" in picks else False
+        rows.append({"design_id": design_id, "number": f"{k}{'*' if below else ''}",
+                     "rules": ", ".join(picks["rule"])})
+    return pd.DataFrame(rows, columns=["design_id", "number", "rules"])
+
+
+def spread(positions: np.ndarray, gap: float) -> np.ndarray:
+    """Positions in [0, 1], kept in order and moved apart to at least `gap` from each other."""
+    order = np.argsort(positions, kind="stable")
+    placed = np.clip(positions[order], 0.0, 1.0)
+    gap = min(gap, 1.0 / max(len(placed) - 1, 1))
+    for i in range(1, len(placed)):
+        placed[i] = max(placed[i], placed[i - 1] + gap)
+    if len(placed):
+        placed[-1] = min(placed[-1], 1.0)
+    for i in range(len(placed) - 2, -1, -1):
+        placed[i] = min(placed[i], placed[i + 1] - gap)
+    out = np.empty_like(placed)
+    out[order] = placed
+    return out
+
+
+def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> None:
+    """Each pick's number in a column right of the axes, joined to its design by a thin line:
+    numbers never overlap, however close the designs lie."""
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    where = points.drop_duplicates("design_id").set_index("design_id")
+    rows = numbers[numbers["design_id"].isin(where.index)]
+    if rows.empty:
+        return
+    px = where.loc[rows["design_id"], x].to_numpy(float)
+    py = where.loc[rows["design_id"], y].to_numpy(float)
+    ty = spread((py - y0) / (y1 - y0), gap=0.07)
+    for (_, row), xi, yi, ti in zip(rows.iterrows(), px, py, ty, strict=True):
+        colour = colours.get(where.loc[row["design_id"], "rule"], "black")
+        ax.annotate(row["number"], (xi, yi), xytext=(1.02, ti), textcoords="axes fraction",
+                    fontsize=7, va="center", color=colour, annotation_clip=False,
+                    arrowprops=dict(arrowstyle="-", color=colour, linewidth=0.5, alpha=0.7))
+    ax.set(xlim=(x0, x1), ylim=(y0, y1))
 
 
 def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """Every pair of objectives: infeasible, feasible and Pareto designs, picks ringed.
+    """Every pair of objectives (lower triangle): infeasible, feasible and Pareto designs,
+    picks ringed. The diagonal holds each objective's histogram over the Pareto set, drawn in
+    the row's own scale; rows share their y axis and columns their x axis, so every row's
+    objective is labelled on the left, every column's at the bottom.
 
-    The front figures have fixed labels too, so they use fixed margins like `traces`.
+    The front figures have fixed labels too, so they use fixed margins like `traces`. Only the
+    axes drawn are made (no hidden upper triangle, no twin axes): axes and their ticks are
+    most of a figure's drawing time.
     """
     m = len(keys)
     size = max(2.6 * m, 5.0)
-    classes, points = _classes(wide), _pick_points(wide, picks)
+    classes, points = _classes(wide), pick_points(wide, picks)
+    front = wide[wide["front"] & (wide["status"] == "ok")]
     with matplotlib.rc_context(STYLE):
         fig = new_figure(size, size, layout=None)
-        fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.3, hspace=0.3)
-        axes = np.atleast_2d(fig.subplots(m, m, squeeze=False))
+        fixed_margins(fig, 0.8, 0.15, 0.55, 0.55, wspace=0.12, hspace=0.12)
+        grid = fig.add_gridspec(m, m)
+        axes: dict[tuple[int, int], object] = {}
         for i, y in enumerate(keys):
-            for j, x in enumerate(keys):
-                ax = axes[i, j]
-                if i == j:
-                    ax.hist(classes["Pareto front"][x].dropna(), bins=12,
-                            color=PARETO_COLOUR, alpha=0.8)
-                    ax.set_ylabel("Pareto designs" if j == 0 else "")
-                    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-                else:
-                    _scatter(ax, classes, points, colours, x, y, annotate=False)
-                    ax.set_ylabel(label(y) if j == 0 else "")
+            for j, x in enumerate(keys[: i + 1]):
+                ax = axes[i, j] = fig.add_subplot(
+                    grid[i, j], sharex=axes.get((j, j)), sharey=axes.get((i, 0)))
+                if i != j:
+                    _scatter(ax, classes, points, colours, x, y)
+                _few_ticks(ax)
+                ax.set_ylabel(label(y) if j == 0 else "")
                 ax.set_xlabel(label(x) if i == m - 1 else "")
-        handles, names = axes[0, 1 if m > 1 else 0].get_legend_handles_labels()
-        fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
+                ax.label_outer()
+        if m > 1:  # the first row and the last column hold only a histogram: the objective's
+            axes[0, 0].set_ylim(axes[m - 1, 0].get_xlim())  # range comes from the scatters
+            axes[m - 1, m - 1].set_xlim(axes[m - 1, 0].get_ylim())
+        for i, key in enumerate(keys):
+            _histogram(axes[i, i], front[key].dropna().to_numpy(float))
+        handles, names = axes[1 if m > 1 else 0, 0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="upper right", ncols=2,
+                   bbox_to_anchor=(1 - 0.15 / size, 1 - 0.55 / size))
     return fig
+
+
+def _few_ticks(ax, n: int = 5) -> None:
+    """At most `n` intervals per axis: fewer tick objects to make and draw."""
+    ax.xaxis.set_major_locator(MaxNLocator(n))
+    ax.yaxis.set_major_locator(MaxNLocator(n))
+
+
+def _histogram(ax, values: np.ndarray) -> None:
+    """A histogram of `values` filling the lower 90 % of the axes' y range (its counts have no
+    axis of their own: the y axis is the row's objective)."""
+    low, high = ax.get_ylim()
+    if len(values):
+        counts, edges = np.histogram(values, bins=12)
+        heights = low + 0.9 * (high - low) * counts / max(counts.max(), 1)
+        ax.stairs(heights, edges, baseline=low, fill=True, color=PARETO_COLOUR, alpha=0.8)
+    ax.set_ylim(low, high)
 
 
 def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
@@ -129,22 +210,33 @@ def paper_pairs(keys: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def fronts_2d(wide, keys: Sequence[str], picks, colours) -> Figure:
-    """The 2-D fronts in objective pairs, each pick labelled with its rule name."""
+    """The 2-D fronts in objective pairs; each picked design numbered in a column beside the
+    axes (`_callouts`), the numbers explained below the plots."""
     pairs = paper_pairs(keys)
-    classes, points = _classes(wide), _pick_points(wide, picks)
+    classes, points = _classes(wide), pick_points(wide, picks)
+    numbers = pick_numbers(points)
+    key_rows = max(len(numbers), 1)
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(5.2 * len(pairs), 4.6, layout=None)
-        fixed_margins(fig, 0.75, 0.2, 0.6, 0.55, wspace=0.25, hspace=0.0)
+        fig = new_figure(5.6 * len(pairs), 4.6 + 0.16 * key_rows, layout=None)
+        fixed_margins(fig, 0.75, 0.45, 0.6, 0.55 + 0.16 * key_rows, wspace=0.35, hspace=0.0)
         for ax, (x, y) in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs, strict=True):
-            _scatter(ax, classes, points, colours, x, y, annotate=True)
+            _scatter(ax, classes, points, colours, x, y)
+            _few_ticks(ax, 6)
+            _callouts(ax, points, numbers, colours, x, y)
             ax.set(xlabel=label(x), ylabel=label(y))
         handles, names = fig.axes[0].get_legend_handles_labels()
         fig.legend(handles, names, loc="upper center", ncols=min(len(names), 5))
+        lines = [f"{r.number}  design {r.design_id}: {r.rules}" for r in numbers.itertuples()]
+        if numbers["number"].str.endswith("*").any():
+            lines.append("*  did not reach a test's reference speed")
+        fig.text(0.75 / fig.get_figwidth(), 0.08 / fig.get_figheight(), "\n".join(lines),
+                 fontsize=7, va="bottom", linespacing=1.35)
     return fig
 
 
 def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Figure:
-    """Parallel coordinates of the Pareto set, each axis scaled to its range over the set."""
+    """Parallel coordinates of the Pareto set, each axis scaled to its range over the set;
+    designs below a test's reference speed in their own colour."""
     values = front[list(columns)].astype(float)
     low, high = values.min(), values.max()
     span = (high - low).replace(0, 1.0)
@@ -154,11 +246,14 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
         ax = fig.subplots()
         x = np.arange(len(columns))
         rows = np.stack(np.broadcast_arrays(x, scaled.to_numpy()), axis=-1)
+        below = (front["below_reference"].astype(bool).to_numpy() if "below_reference" in front
+                 else np.zeros(len(front), dtype=bool))
         ax.add_collection(LineCollection(  # one artist, drawn like a Line2D per design
-            rows, colors=PARETO_COLOUR, alpha=0.35, linewidths=0.8, zorder=Line2D.zorder,
+            rows, colors=np.where(below, BELOW_COLOUR, PARETO_COLOUR), alpha=0.35,
+            linewidths=0.8, zorder=Line2D.zorder,
             capstyle=matplotlib.rcParams["lines.solid_capstyle"],
             joinstyle=matplotlib.rcParams["lines.solid_joinstyle"]))
-        picked = _pick_points(front, picks)
+        picked = pick_points(front, picks)
         for rule, rows in picked.groupby("rule", sort=False):
             pos = front.index[front["design_id"].isin(rows["design_id"])]
             for row in scaled.loc[pos].to_numpy():
@@ -169,10 +264,14 @@ def parallel(front: pd.DataFrame, columns: Sequence[str], picks, colours) -> Fig
                         ha="center", fontsize=7)
             ax.annotate(f"{low[col]:.4g}", (i, 0.0), xytext=(0, -11), textcoords="offset points",
                         ha="center", fontsize=7)
-        ax.set_xticks(x, [label(c).replace(" (", "\n(") for c in columns], fontsize=7)
+        ax.set_xticks(x, [label(c).replace(": ", ":\n").replace(" (", "\n(") for c in columns],
+                      fontsize=7)
         ax.set(ylim=(-0.08, 1.08), yticks=[], ylabel="scaled to range over the Pareto set")
         handles, names = ax.get_legend_handles_labels()
         unique = dict(zip(names, handles, strict=True))
+        if below.any():
+            unique = {"Pareto design": Line2D([], [], color=PARETO_COLOUR), BELOW: Line2D(
+                [], [], color=BELOW_COLOUR), **unique}
         if unique:
             ax.legend(unique.values(), unique.keys(), loc="upper left", bbox_to_anchor=(1.01, 1))
     return fig
@@ -196,39 +295,42 @@ def convergence(generations: pd.DataFrame) -> Figure:
     return fig
 
 
-#: rows of a trace figure: (column, legend name, line style) per channel.
-TRACE_ROWS = (
-    (("speed_ref_kmh", "reference", "--"), ("speed_kmh", "actual", "-")),
-    (("soc", "SoC", "-"),),
-    (("torque_nm", "motor torque", "-"),),
-    (("power_kw", "battery power", "-"),),
-)
-TRACE_LABELS = ("speed (km/h)", "state of charge (–)", "motor torque (N·m)", "battery power (kW)")
+#: rows of the trace figure: (column, y label) per channel.
+TRACE_ROWS = (("speed_kmh", "speed (km/h)"), ("soc", "state of charge (–)"),
+              ("torque_nm", "motor torque (N·m)"), ("power_kw", "battery power (kW)"))
 
 
-def traces(trace: pd.DataFrame, title: str) -> Figure:
-    """Per scenario (column): reference and actual speed, SoC, motor torque, battery power.
+def traces(picked: Sequence[tuple[str, str, pd.DataFrame]]) -> Figure:
+    """Per scenario (column): speed (with the reference), SoC, motor torque and battery power
+    (rows) of every picked design, one colour each; `picked` holds (legend label, colour,
+    trace) per design. One figure for all picks: the same axes serve every design.
 
     Its labels are fixed, so fixed margins replace the constrained layout, which took about
     half of the figure's time.
     """
-    scenarios = list(dict.fromkeys(trace["scenario"]))
+    scenarios = list(dict.fromkeys(s for _, _, t in picked for s in t["scenario"]))
     with matplotlib.rc_context(STYLE):
-        fig = new_figure(max(4.0 * len(scenarios), 6.0), 8.5, layout=None)
-        fixed_margins(fig, 0.75, 0.15, 0.6, 0.5, wspace=0.22, hspace=0.12)
+        legend_in = 0.2 * ((len(picked) + 2) // 2)  # two columns, the reference line too
+        fig = new_figure(max(4.0 * len(scenarios), 8.0), 8.2 + legend_in, layout=None)
+        fixed_margins(fig, 0.75, 0.15, 0.35 + legend_in, 0.5, wspace=0.22, hspace=0.12)
         axes = fig.subplots(len(TRACE_ROWS), len(scenarios), squeeze=False, sharex="col")
         for j, scen in enumerate(scenarios):
-            rows = trace[trace["scenario"] == scen]
-            for i, channels in enumerate(TRACE_ROWS):
-                ax = axes[i, j]
-                for col, name, style in channels:
-                    if col == "speed_ref_kmh" and not rows[col].abs().gt(0).any():
-                        continue  # full-demand tests (acceleration) follow no reference
-                    ax.plot(rows["time_s"], rows[col], style, linewidth=1.0, label=name)
-                ax.set_ylabel(TRACE_LABELS[i] if j == 0 else "")
-                if len(channels) > 1:
-                    ax.legend(loc="best", fontsize=7)
+            reference = None
+            for name, colour, trace in picked:
+                rows = trace[trace["scenario"] == scen]
+                if reference is None and rows["speed_ref_kmh"].abs().gt(0).any():
+                    reference = rows  # full-demand tests (acceleration) follow no reference
+                for i, (col, _) in enumerate(TRACE_ROWS):
+                    axes[i, j].plot(rows["time_s"], rows[col], color=colour, linewidth=0.9,
+                                    label=name)
+            if reference is not None:
+                axes[0, j].plot(reference["time_s"], reference["speed_ref_kmh"], "--",
+                                color="black", linewidth=0.8, label="reference speed")
+            for i, (_, ylabel) in enumerate(TRACE_ROWS):
+                _few_ticks(axes[i, j])
+                axes[i, j].set_ylabel(ylabel if j == 0 else "")
             axes[0, j].set_title(scen)
             axes[-1, j].set_xlabel("time (s)")
-        fig.suptitle(title)
+        handles, names = axes[0, -1].get_legend_handles_labels()
+        fig.legend(handles, names, loc="upper center", ncols=2, fontsize=7.5, frameon=False)
     return fig

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 
 from evpipe.decision import DecisionError, select
 from evpipe.report import figures, sql
-from evpipe.report.data import RunData, Table, load
+from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
 from evpipe.report.render import Job, draw_all, helper_process, split
@@ -45,19 +45,25 @@ def tables(store, data: RunData) -> dict[str, Table]:
     objectives = [o.key for o in data.objectives]
     keys = list(dict.fromkeys([*data.variables, *objectives, *(c[0] for c in data.constraints)]))
     spec = (data.variables, objectives, data.constraints, dialect)
+    speeds = {"references": data.references, "tolerance_kmh": REFERENCE_TOLERANCE_KMH}
     queries = {
         "run": ("Run record", sql.run_sql(rid)),
         "counts": ("Designs evaluated", sql.counts_sql(rid)),
         "ranges": ("Ranges over the Pareto set (like the paper's Table 2)",
                    sql.ranges_sql(rid, keys, data.variables, dialect, data.computed_ids)),
-        "selections": ("Selections: design vector, objectives and constraint margins "
-                       "(margin < 0: violated)", sql.selections_sql(rid, data.rules, *spec)),
-        "front": ("Every design of the Pareto set",
-                  sql.front_sql(rid, *spec, computed_ids=data.computed_ids)),
+        "selections": ("Selections: design vector, objectives, reference speeds reached and "
+                       "constraint margins (margin < 0: violated)",
+                       sql.selections_sql(rid, data.rules, *spec, **speeds)),
+        "front": ("The Pareto set, near-duplicates grouped (same integer variables, real "
+                  "variables in the same 1 % of their range): one row per group, its first "
+                  "design and the group's size",
+                  sql.front_sql(rid, *spec, computed_ids=data.computed_ids, bins=data.bins,
+                                **speeds)),
     }
     if not data.generations.empty:
         queries["generations"] = ("Generations", sql.generations_sql(rid))
-    return {k: Table(f"table-{k}", t, q, store.read_sql(q)) for k, (t, q) in queries.items()}
+    return {k: Table(f"table-{k}", t, q, store.read_sql(q), vertical=k == "run")
+            for k, (t, q) in queries.items()}
 
 
 def _unpicked(data: RunData) -> list[str]:
@@ -73,6 +79,29 @@ def _unpicked(data: RunData) -> list[str]:
     return [messages.get(r) or f"decision rule {r!r}: no selection stored" for r in missing]
 
 
+def _misses(frame: pd.DataFrame, test: str) -> pd.Series:
+    return frame["below_reference"].map(lambda tests: test in tests.split(", "))
+
+
+def _reference_notes(data: RunData) -> list[str]:
+    """How many Pareto designs and picks did not reach a test's reference speed."""
+    notes = []
+    front, picked = data.front, data.wide[data.wide["design_id"].isin(data.selections["design_id"])]
+    for test, speed in data.references:
+        short = _misses(front, test)
+        if not short.any():
+            continue
+        ids = sorted(int(i) for i in picked.loc[_misses(picked, test), "design_id"])
+        notes.append(
+            f"{int(short.sum())} of {len(front)} Pareto designs do not reach {speed:g} km/h in "
+            f"the {test} test (top speed more than {REFERENCE_TOLERANCE_KMH:g} km/h below it; "
+            f"column '{sql.reached_name(test, speed)}', marked in the figures): what they save "
+            "in that test partly comes from driving slower. "
+            + (f"Picks among them: design {', '.join(map(str, ids))}." if ids else
+               "No pick is among them."))
+    return notes
+
+
 def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
     """References by name to every figure the data allows, and the jobs that draw them."""
     picks, colours = _picks(data)
@@ -85,9 +114,10 @@ def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
 
     if (data.wide["status"] == "ok").any() and len(keys) > 1:
         add("front_matrix", figures.scatter_matrix, (data.wide, keys, picks, colours),
-            "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule")
+            "Objectives of every design: infeasible, feasible and Pareto; picks ringed per rule; "
+            "diagonal: histogram of each objective over the Pareto set")
         add("fronts_2d", figures.fronts_2d, (data.wide, keys, picks, colours),
-            "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks labelled")
+            "2-D Pareto fronts in objective pairs (as the paper's Fig. 18), picks numbered")
     if not data.front.empty:
         columns = list(dict.fromkeys([*data.variables, *keys]))
         add("parallel", figures.parallel,
@@ -100,16 +130,24 @@ def _figures(data: RunData) -> tuple[dict[str, FigureRef], list[Job]]:
 
 
 def _trace_figures(data: RunData) -> tuple[list[FigureRef], list[Job]]:
-    """One time-series figure per selected design with stored traces: references and jobs."""
-    refs, jobs = [], []
-    for design_id, trace in data.traces.items():
-        names = ", ".join(_labels(data.selections[data.selections["design_id"] == design_id]))
-        row = data.wide.set_index("design_id").loc[design_id]
-        vector = ", ".join(f"{v}={row[v]:.4g}" for v in data.variables)
-        name = f"trace_{design_id}"
-        jobs.append((name, figures.traces, (trace, f"design {design_id} ({names}): {vector}")))
-        refs.append(FigureRef(name, f"Time series of design {design_id}, picked by {names}"))
-    return refs, jobs
+    """One figure with the time series of every selected design that has stored traces,
+    numbered as in the 2-D fronts: its reference and the job that draws it."""
+    picks, colours = _picks(data)
+    points = figures.pick_points(data.wide, picks)
+    wide = data.wide.set_index("design_id")
+    picked = []
+    for row in figures.pick_numbers(points).itertuples():
+        if row.design_id not in data.traces:
+            continue
+        vector = " ".join(f"{v}={wide.loc[row.design_id, v]:.3g}" for v in data.variables)
+        colour = colours[row.rules.split(", ")[0]]
+        picked.append((f"{row.number}  design {row.design_id} ({row.rules}) {vector}", colour,
+                       data.traces[row.design_id]))
+    if not picked:
+        return [], []
+    caption = ("Time series of the selected designs (reference and actual speed, SoC, motor "
+               "torque, battery power per scenario), numbered as in the 2-D fronts")
+    return [FigureRef("traces", caption)], [("traces", figures.traces, (picked,))]
 
 
 def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list) -> list:
@@ -123,7 +161,8 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
              f"{run['evpipe_version']}. The Pareto set is {front}. Objectives: "
              + ", ".join(f"{o.sense} {o.key}" for o in data.objectives) + "."),
         Heading(2, "Run", "run"), tabs["run"], tabs["counts"],
-        Heading(2, "Pareto front", "front"), *front_figs, tabs["ranges"],
+        Heading(2, "Pareto front", "front"), *[Para(n) for n in _reference_notes(data)],
+        *front_figs, tabs["ranges"],
         Heading(2, "Selections", "selections"), tabs["selections"],
         *[Para(note) for note in _unpicked(data)],
         Heading(2, "Traces of the selected designs", "traces"),
@@ -140,21 +179,24 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
     return blocks
 
 
-def write_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
-    """Write reports/<experiment>/<run_id>/ (index.html, report.md, figures as PNG and SVG)
-    from the database alone; returns the path of index.html."""
+def write_report(store, run_id: str, out_root: Path | str = "reports",
+                 out_dir: Path | str | None = None, svg: bool = False) -> Path:
+    """Write <out_root>/<experiment>/<run_id>/, or `out_dir` when given (index.html, report.md,
+    figures as PNG, and SVG with `svg`) from the database alone; returns index.html's path."""
     with helper_process() as helper:  # it starts up while the database is read
         with store.session():  # every read in one open of the database
             data = load(store, run_id)
             tabs = tables(store, data)
-        out = report_dir(out_root, data.run["experiment"], run_id)
+        out = Path(out_dir) if out_dir else report_dir(out_root, data.run["experiment"], run_id)
         out.mkdir(parents=True, exist_ok=True)
         for pattern in OUTPUTS:
             for old in out.glob(pattern):
                 old.unlink()
         figs, jobs = _figures(data)
         trace_figs, trace_jobs = _trace_figures(data)
-        draw_all(out, *split(jobs + trace_jobs), helper)  # about half in the helper meanwhile
+        draw_all(out, *split(jobs + trace_jobs), helper, svg)  # about half in the helper
+    for ref in [*figs.values(), *trace_figs]:
+        ref.svg = svg
     blocks = _blocks(data, tabs, figs, trace_figs)
     title = f"evpipe report {data.run['experiment']} {run_id}"
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
