@@ -59,11 +59,19 @@ def timed(cfg, table: pd.DataFrame, repeat: int = 1) -> float:
     return best
 
 
+#: SIMD extensions worth naming next to a figure (the kernels vectorise to the widest present).
+VECTOR_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl")
+
+
 def machine() -> dict:
-    """nproc, CPU model and load average: the context every figure needs."""
-    model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text()
-                  .splitlines() if line.startswith("model name")), platform.processor())
-    return {"nproc": os.cpu_count(), "cpu": model, "load_avg_1min": os.getloadavg()[0]}
+    """nproc, CPU model, its vector features and the load average: every figure's context."""
+    lines = Path("/proc/cpuinfo").read_text().splitlines()
+    model = next((line.split(":", 1)[1].strip() for line in lines
+                  if line.startswith("model name")), platform.processor())
+    flags = next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), [])
+    return {"nproc": os.cpu_count(), "cpu": model,
+            "vector_features": [f for f in VECTOR_FLAGS if f in flags],
+            "load_avg_1min": os.getloadavg()[0]}
 
 
 def measure(batches: list[int], paths: list[str], boxes: list[str]) -> list[dict]:
