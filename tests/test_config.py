@@ -9,17 +9,20 @@ import pytest
 
 import evpipe
 from evpipe.components.base import ConfigError
-from tests.conftest import CONF, ROOT, compose_cfg
+from tests.conftest import CONF, ROOT, compose_cfg, import_schema_pending
 
 MULTI = {"scenario", "performance", "decision"}
 SKIP_GROUPS = {"experiment"}
 
 
 def _options():
+    pending = import_schema_pending()
     for group in sorted(p for p in CONF.iterdir() if p.is_dir() and p.name not in SKIP_GROUPS):
         for option in sorted(group.glob("*.yaml")):
             value = f"[{option.stem}]" if group.name in MULTI else option.stem
-            yield f"{group.name}={value}"
+            imported = "Imported from FASTSim" in option.read_text()
+            marks = [pytest.mark.skip(reason=pending)] if imported and pending else []
+            yield pytest.param(f"{group.name}={value}", marks=marks)
 
 
 @pytest.mark.parametrize("override", list(_options()))

@@ -1,13 +1,13 @@
 # evpipe root config: one group per concern. Experiments (`+experiment=...`) are small
 # `# @package _global_` overrides on top of this.
 defaults:
-  - vehicle: default
   - cell: a123_amp20
   - battery: ideal
   - inverter: default
   - motor: pmsm_foc
   - transmission: default
   - controller: pid
+  - vehicle: default    # after the components: a vehicle may select its own (vehicle=zoe_ze50)
   - scenario: nedc                          # driving cycles to run (one or a list)
   - performance: [acceleration, max_speed]  # performance tests to run (one or a list)
   - design: paper_default                   # design point(s) for mode=simulate
