@@ -141,7 +141,8 @@ def test_temperature_dependent_battery_is_read_at_22_degc():
     assert battery["efficiency"] is None
     assert battery["efficiency_c_rate_points_per_h"] == [-1.0, 1.0]
     assert battery["efficiency_table"] == pytest.approx([0.93, 0.95])  # halfway from 0 to 44 degC
-    assert "read at the battery's initial temperature 22 degC" in car.approximated[0]
+    assert car.approximated == ["pt_type.BEV.res.eff_interp: CRateTemperature at 22 degC "
+                                "(FASTSim's thermal model lets the battery temperature vary)"]
 
 
 def test_wheel_radius_from_the_tire_code():

@@ -206,6 +206,21 @@ def _battery(fields: _Fields, out: Imported) -> float | None:
     return mass
 
 
+#: FASTSim 3.1.0's battery efficiency forms with a table, and the same form without temperature.
+BATTERY_TABLES = {"CRate": "CRate", "CRateSOC": "CRateSOC", "CRateTemperature": "CRate",
+                  "CRateSOCTemperature": "CRateSOC"}
+
+
+def temperature_slice(eff: Mapping, temp_c: float) -> dict:
+    """A FASTSim battery efficiency with its temperature axis (the last) read at temp_c."""
+    form, spec = next(iter(eff.items()))
+    grid = [_array(g, f"eff_interp.{form}.data.grid") for g in spec["data"]["grid"]]
+    table = _array(spec["data"]["values"], f"eff_interp.{form}.data.values")
+    table = np.apply_along_axis(lambda col: np.interp(temp_c, grid[-1], col), -1, table)
+    return {BATTERY_TABLES[form]: {**spec, "data": {"grid": [g.tolist() for g in grid[:-1]],
+                                                     "values": table.tolist()}}}
+
+
 def _battery_efficiency(fields: _Fields, out: Imported) -> None:
     """Constant, C-rate or C-rate x SoC efficiency; temperature axes read at one temperature."""
     path = f"{RES}.eff_interp"
@@ -214,27 +229,25 @@ def _battery_efficiency(fields: _Fields, out: Imported) -> None:
     if form == "Constant":
         _put(out, "battery", "efficiency", float(spec), f"{path}.Constant")
         return
-    axes = {"CRate": ("c_rate",), "CRateSOC": ("c_rate", "soc"),
-            "CRateTemperature": ("c_rate", "temperature"),
-            "CRateSOCTemperature": ("c_rate", "soc", "temperature")}.get(form)
-    if axes is None:
-        raise ConfigError(f"FASTSim field {path}: {form}; allowed: Constant, CRate, CRateSOC, "
-                          "CRateTemperature, CRateSOCTemperature")
-    grid = [_array(g, f"{path}.{form}.data.grid") for g in spec["data"]["grid"]]
-    table = _array(spec["data"]["values"], f"{path}.{form}.data.values")
+    if form not in BATTERY_TABLES:
+        raise ConfigError(f"FASTSim field {path}: {form}; allowed: Constant, "
+                          f"{', '.join(BATTERY_TABLES)}")
     fields.used.add(path)
-    if "temperature" in axes:
+    origin = f"{path}.{form}"
+    if form != BATTERY_TABLES[form]:
         temp_c = _battery_temperature_c(fields)
-        table = np.apply_along_axis(lambda col: np.interp(temp_c, grid[-1], col), -1, table)
-        grid = grid[:-1]
-        out.approximated.append(f"{path}: {form} read at the battery's initial temperature "
-                                f"{temp_c:g} degC (FASTSim's thermal model lets it vary)")
-    _put(out, "battery", "efficiency", None, f"{path} ({form}: a table)")
+        (form, spec), = temperature_slice(eff, temp_c).items()
+        origin = f"{origin} at {temp_c:g} degC"
+        out.approximated.append(f"{path}: {origin.rsplit('.', 1)[1]} (FASTSim's thermal model "
+                                "lets the battery temperature vary)")
+    grid = [_array(g, f"{path}.{form}.data.grid") for g in spec["data"]["grid"]]
+    _put(out, "battery", "efficiency", None, f"{origin}: a table")
     _put(out, "battery", "efficiency_c_rate_points_per_h", grid[0].tolist(),
-         f"{path}.{form}.data.grid[0] (P_terminal [W] / capacity [Wh])")
+         f"{origin}, grid 0 (P_terminal [W] / capacity [Wh])")
     if len(grid) == 2:
-        _put(out, "battery", "efficiency_soc_points", grid[1].tolist(), f"{path}.{form} grid[1]")
-    _put(out, "battery", "efficiency_table", table.tolist(), f"{path}.{form}.data.values")
+        _put(out, "battery", "efficiency_soc_points", grid[1].tolist(), f"{origin}, grid 1")
+    _put(out, "battery", "efficiency_table", _array(spec["data"]["values"], path).tolist(),
+         f"{origin}, values")
     if spec.get("extrapolate") not in ("Clamp", None):
         out.notes.append(f"{path}.extrapolate={spec['extrapolate']}: evpipe clamps at the ends")
 

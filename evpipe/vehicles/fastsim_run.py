@@ -9,8 +9,10 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from evpipe.scenarios import cycles
+from evpipe.vehicles.fastsim_import import BATTERY_TABLES, BATTERY_TEMPERATURE_C, temperature_slice
 
 INSTALL_HINT = "pip install 'evpipe[peers]' (FASTSim 3 from PyPI)"
 
@@ -46,15 +48,16 @@ def vehicle(source: str | Path):
 
 
 def without_thermal(veh):
-    """The vehicle without cabin, HVAC and battery thermal models (what evpipe imports)."""
-    fsim = fastsim()
-    data = veh.to_dict()
-    data["cabin"] = "None"
-    data["hvac"] = "None"
-    for powertrain in data["pt_type"].values():
-        if isinstance(powertrain, dict) and "res" in powertrain:
-            powertrain["res"]["thrml"] = "None"
-    return fsim.Vehicle.from_dict(data)
+    """The vehicle as evpipe imports it: no cabin, HVAC or battery thermal model, and a
+    temperature-dependent battery efficiency read at the importer's temperature."""
+    data = yaml.safe_load(veh.to_yaml())  # the YAML form holds arrays as plain lists
+    data["cabin"] = data["hvac"] = "None"
+    res = data["pt_type"]["BEV"]["res"]
+    res["thrml"] = "None"
+    form = next(iter(res["eff_interp"])) if isinstance(res["eff_interp"], dict) else "Constant"
+    if form in BATTERY_TABLES and BATTERY_TABLES[form] != form:
+        res["eff_interp"] = temperature_slice(res["eff_interp"], BATTERY_TEMPERATURE_C)
+    return fastsim().Vehicle.from_yaml(yaml.safe_dump(data), skip_init=False)
 
 
 def cycle(name: str):

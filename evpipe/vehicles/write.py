@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import yaml
 
+from evpipe.app import CONF_DIR
 from evpipe.components.base import ConfigError
 from evpipe.vehicles.fastsim_import import LICENCE, Imported
 
@@ -78,3 +80,14 @@ def write(imported: Imported, conf_dir: Path, force: bool = False) -> list[Path]
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
     return list(paths)
+
+
+def imported_source(name: str, conf_dir: Path = CONF_DIR) -> str:
+    """The FASTSim resource an imported car came from, read from its vehicle file's header."""
+    path = conf_dir / "vehicle" / f"{name}.yaml"
+    text = path.read_text() if path.is_file() else ""
+    match = re.search(r"^# Source: FASTSim \S+ resource (.+?\.yaml)", text, re.MULTILINE)
+    if match is None:
+        raise ConfigError(f"vehicle={name}: not a car imported from a FASTSim resource "
+                          f"(no such header in {path})")
+    return match.group(1)

@@ -7,7 +7,7 @@
 #   - hvac = LumpedCabinAndRES: HVAC (its aux power is not added), not simulated
 #   - pt_type.BEV.res.thrml = RESLumpedThermal: battery thermal model, not simulated
 # Approximated:
-#   - pt_type.BEV.res.eff_interp: CRateTemperature read at the battery's initial temperature 22 degC (FASTSim's thermal model lets it vary)
+#   - pt_type.BEV.res.eff_interp: CRateTemperature at 22 degC (FASTSim's thermal model lets the battery temperature vary)
 # Notes:
 #   - pt_type.BEV.em: regeneration at the efficiency of zero output power (0.873611), FASTSim 3.1.0's rule, written as the axis from -1
 #   - year = 2020
