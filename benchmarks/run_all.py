@@ -14,7 +14,8 @@ BENCHMARKS = [
     ["scaling.py"],
     ["memory.py"],     # also the fast path's throughput at a batch of 100,000
     ["memory.py", "--path", "forward"],  # ... and the forward kernel's
-    ["peers.py"],
+    ["peers.py"],          # FASTSim 3 against evpipe, when the peers extra is installed
+    ["fastsim_compare.py"],  # the Zoe in FASTSim and evpipe side by side (peers extra)
     ["study.py"],      # the NSGA-II study wall time (issue 5's benchmark), when present
     ["abc_nedc.py"],   # one NEDC with pmsm_abc (issue 6's benchmark), when present
 ]

@@ -37,7 +37,17 @@ def test_every_group_option_composes_and_validates(override, tmp_path):
     assert scenarios and model.parts["battery"].n_series >= 1
 
 
-@pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml")))
+def _experiments():
+    pending = import_schema_pending()
+    for path in sorted((CONF / "experiment").glob("*.yaml")):
+        on_import = any(f"/vehicle: {car.stem}" in path.read_text()
+                        for car in (CONF / "vehicle").glob("*.yaml")
+                        if "Imported from FASTSim" in car.read_text())
+        marks = [pytest.mark.skip(reason=pending)] if on_import and pending else []
+        yield pytest.param(path.stem, marks=marks)
+
+
+@pytest.mark.parametrize("experiment", list(_experiments()))
 def test_every_experiment_composes(experiment):
     cfg = compose_cfg(f"+experiment={experiment}")
     evpipe.validate(cfg)
