@@ -69,6 +69,14 @@ def test_fields_map_to_evpipe_keys_with_hand_computed_values():
     assert car.unsupported == [] and car.approximated == []
 
 
+def test_newer_array_layout_reads_the_same():
+    data = fastsim_bev()
+    table = data["pt_type"]["BEV"]["em"]["eff_interp_achieved"]["data"]
+    table["grid"] = [{"v": 1, "dim": [3], "data": [0.0, 0.5, 1.0]}]
+    table["values"] = {"v": 1, "dim": [3], "data": [0.8, 0.9, 0.85]}
+    assert translate(data, "test").configs == translate(fastsim_bev(), "test").configs
+
+
 def test_mirrored_regeneration_keeps_the_source_axis():
     motor = translate(fastsim_bev(), "test", regen="mirror").configs["motor"]
     assert motor["efficiency_power_fraction_points"] == [0.0, 0.5, 1.0]
