@@ -16,7 +16,7 @@ import platform
 
 import pandas as pd
 from tabulate import tabulate
-from throughput import config, machine
+from throughput import config, machine, machine_line
 
 import evpipe
 from evpipe.app import USER_ERRORS
@@ -85,6 +85,8 @@ def main() -> None:
     print(tabulate(table.round(3), headers="keys", tablefmt="github"))
     if reason:
         print(f"evpipe: not run: {reason}")
+    print(f"FASTSim {version}, evpipe {evpipe.__version__}, Python {platform.python_version()}; "
+          f"{machine_line(machine())}")
     print(json.dumps({"benchmark": "fastsim_compare", "vehicle": args.vehicle,
                       "fastsim_resource": resource, "fastsim_version": version,
                       "evpipe_version": evpipe.__version__, "python": platform.python_version(),

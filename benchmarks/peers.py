@@ -15,7 +15,7 @@ import json
 import time
 
 from tabulate import tabulate
-from throughput import config, designs, machine, timed
+from throughput import config, designs, machine, machine_line, timed
 
 from evpipe.vehicles import fastsim_run
 
@@ -58,6 +58,7 @@ def main() -> None:
     print(tabulate([row], headers="keys", tablefmt="github"))
     print(f"FASTSim {version}: {FASTSIM_VEHICLE} over NEDC; evpipe: {args.designs} designs, each "
           "evaluation the paper's study (NEDC + acceleration + max_speed)")
+    print(machine_line(machine()))
     print(json.dumps({"benchmark": "peers", "skipped": False, "fastsim_version": version,
                       "fastsim_vehicle": FASTSIM_VEHICLE, "cycle": "nedc",
                       "evpipe_designs": args.designs, **row, **machine()}))

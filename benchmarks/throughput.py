@@ -74,6 +74,13 @@ def machine() -> dict:
             "load_avg_1min": os.getloadavg()[0]}
 
 
+def machine_line(info: dict) -> str:
+    """`machine()` for a person: CPU, cores, vector features, load."""
+    return (f"machine: {info['cpu']}, {info['nproc']} cores, vector features "
+            f"{' '.join(info['vector_features']) or 'none listed'}, load (1 min) "
+            f"{info['load_avg_1min']:.1f}")
+
+
 def measure(batches: list[int], paths: list[str], boxes: list[str]) -> list[dict]:
     rows = []
     for box in boxes:
