@@ -11,6 +11,7 @@ defaults:
   - override /performance: [acceleration, max_speed]
   - override /problem: zoe
   - override /optimizer: nsga2
+  - override /decision: [min_battery_mass, min_wltc_energy, knee, topsis]
 name: zoe_pareto
 mode: optimize
 vehicle:
