@@ -22,6 +22,7 @@ nav:
   - Model: model.md
   - The paper: paper.md
   - Driving cycles: cycles.md
+  - Real vehicles: real_vehicles.md
   - Optimisation: optimisation.md
   - Decision rules and reports: reports.md
   - Results database: database.md

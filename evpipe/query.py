@@ -59,7 +59,7 @@ def _json_value(value):
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m evpipe.query", description=__doc__.split("\n")[0]
+        prog="evpipe-query", description=__doc__.split("\n")[0]
     )
     parser.add_argument(
         "sql",

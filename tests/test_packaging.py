@@ -76,7 +76,7 @@ def test_wheel_ships_config_data_and_commands(site):
                 if p.suffix in (".yaml", ".csv")}
     assert checkout <= names, sorted(checkout - names)
     scripts = {p.name for p in (site / "bin").iterdir()}
-    assert {"evpipe", "evpipe-query", "evpipe-report"} <= scripts
+    assert {"evpipe", "evpipe-query", "evpipe-report", "evpipe-vehicles"} <= scripts
 
 
 def test_wheel_simulates_two_designs_from_outside_the_checkout(site, tmp_path):
@@ -115,7 +115,8 @@ def test_help_says_what_evpipe_is_and_lists_modes_groups_commands(site, tmp_path
     text = out.stdout
     assert text.startswith("evpipe: preliminary design of electric vehicles")
     for word in ("simulate", "optimize", "calibrate", "reproduce", "evpipe-query",
-                 "evpipe-report", "motor: ", "pmsm_foc", "experiment: ", "nedc_pareto"):
+                 "evpipe-report", "evpipe-vehicles", "motor: ", "pmsm_foc", "experiment: ",
+                 "nedc_pareto"):
         assert word in text, word
 
 

@@ -96,7 +96,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="python -m evpipe.vehicles", description=__doc__)
+    top = argparse.ArgumentParser(prog="evpipe-vehicles", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
     imp = sub.add_parser("import", help="translate a FASTSim 3 BEV into evpipe configs")
     imp.add_argument("source", help="a FASTSim 3 vehicle YAML file, or a FASTSim resource name")

@@ -18,6 +18,7 @@ header: |
   Commands:
     evpipe-query "SELECT ..."     read-only SQL over every stored design (--format csv|json|markdown)
     evpipe-report run=latest      write a run's report (out=DIR, db=URL, sweep=latest)
+    evpipe-vehicles list          real cars shipped or imported from FASTSim 3 (import FILE|NAME)
 
 footer: |
   Examples:
