@@ -13,11 +13,11 @@ import sys
 from pathlib import Path
 
 import yaml
-from hydra import compose, initialize_config_dir
 
 import evpipe
-from evpipe.app import CONF_DIR, USER_ERRORS
 from evpipe.components.base import ConfigError
+from evpipe.config import CONF_DIR
+from evpipe.errors import EvpipeError
 from evpipe.vehicles import fastsim_run
 from evpipe.vehicles.fastsim_import import REGEN_RULES, Imported, translate
 from evpipe.vehicles.write import write
@@ -54,9 +54,7 @@ def validate(name: str, conf_dir: Path) -> None:
     overrides = [f"vehicle={name}"]
     if conf_dir.resolve() != CONF_DIR:
         overrides.append(f"hydra.searchpath=[file://{conf_dir.resolve()}]")
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=overrides)
-    evpipe.validate(cfg)
+    evpipe.validate(evpipe.load_config(overrides))
 
 
 def report(imported: Imported, written: list[Path]) -> None:
@@ -76,10 +74,10 @@ def cmd_import(args: argparse.Namespace) -> int:
     report(imported, write(imported, args.conf_dir, args.force))
     try:
         validate(imported.name, args.conf_dir)
-    except USER_ERRORS as exc:
+    except EvpipeError as exc:
         print(f"written, but evpipe does not validate vehicle={imported.name}: {exc}")
         return 1
-    print(f"validated: python -m evpipe vehicle={imported.name}")
+    print(f"validated: evpipe vehicle={imported.name}")
     return 0
 
 
