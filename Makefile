@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # What the test suite exercises: the scale-out extras and the docs too, so CI runs their tests.
-EXTRAS := dev,dask,postgres,joblib,slurm,docs
+EXTRAS := dev,dask,postgres,joblib,slurm,peers,docs
 
 .PHONY: install run test bench lint docs clean
 
