@@ -15,11 +15,12 @@ import json
 import platform
 
 import pandas as pd
+from machine import describe, machine
 from tabulate import tabulate
-from throughput import config, machine, machine_line
+from throughput import config
 
 import evpipe
-from evpipe.app import USER_ERRORS
+from evpipe.errors import EvpipeError
 from evpipe.vehicles import fastsim_run
 from evpipe.vehicles.write import imported_source
 
@@ -78,7 +79,7 @@ def main() -> None:
     fs = fastsim_side(resource)
     try:
         ev, reason = evpipe_side(args.vehicle, args.overrides), None
-    except USER_ERRORS as exc:
+    except EvpipeError as exc:
         ev, reason = None, str(exc)
     table = side_by_side(fs, ev)
     print(f"vehicle={args.vehicle} (FASTSim {version} resource {resource}, thermal models off)")
@@ -86,7 +87,7 @@ def main() -> None:
     if reason:
         print(f"evpipe: not run: {reason}")
     print(f"FASTSim {version}, evpipe {evpipe.__version__}, Python {platform.python_version()}; "
-          f"{machine_line(machine())}")
+          f"{describe(machine())}")
     print(json.dumps({"benchmark": "fastsim_compare", "vehicle": args.vehicle,
                       "fastsim_resource": resource, "fastsim_version": version,
                       "evpipe_version": evpipe.__version__, "python": platform.python_version(),

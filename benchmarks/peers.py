@@ -14,8 +14,9 @@ import argparse
 import json
 import time
 
+from machine import describe, machine
 from tabulate import tabulate
-from throughput import config, designs, machine, machine_line, timed
+from throughput import config, designs, timed
 
 from evpipe.vehicles import fastsim_run
 
@@ -58,7 +59,7 @@ def main() -> None:
     print(tabulate([row], headers="keys", tablefmt="github"))
     print(f"FASTSim {version}: {FASTSIM_VEHICLE} over NEDC; evpipe: {args.designs} designs, each "
           "evaluation the paper's study (NEDC + acceleration + max_speed)")
-    print(machine_line(machine()))
+    print(describe(machine()))
     print(json.dumps({"benchmark": "peers", "skipped": False, "fastsim_version": version,
                       "fastsim_vehicle": FASTSIM_VEHICLE, "cycle": "nedc",
                       "evpipe_designs": args.designs, **row, **machine()}))

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from hydra import compose, initialize_config_dir  # noqa: E402
+from machine import machine  # noqa: E402,F401  (benchmarks/machine.py; re-exported for the others)
 
 import evpipe  # noqa: E402
 
@@ -57,28 +57,6 @@ def timed(cfg, table: pd.DataFrame, repeat: int = 1) -> float:
         evpipe.simulate(cfg, table)
         best = min(best, time.perf_counter() - start)
     return best
-
-
-#: SIMD extensions worth naming next to a figure (the kernels vectorise to the widest present).
-VECTOR_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl")
-
-
-def machine() -> dict:
-    """nproc, CPU model, its vector features and the load average: every figure's context."""
-    lines = Path("/proc/cpuinfo").read_text().splitlines()
-    model = next((line.split(":", 1)[1].strip() for line in lines
-                  if line.startswith("model name")), platform.processor())
-    flags = next((line.split(":", 1)[1].split() for line in lines if line.startswith("flags")), [])
-    return {"nproc": os.cpu_count(), "cpu": model,
-            "vector_features": [f for f in VECTOR_FLAGS if f in flags],
-            "load_avg_1min": os.getloadavg()[0]}
-
-
-def machine_line(info: dict) -> str:
-    """`machine()` for a person: CPU, cores, vector features, load."""
-    return (f"machine: {info['cpu']}, {info['nproc']} cores, vector features "
-            f"{' '.join(info['vector_features']) or 'none listed'}, load (1 min) "
-            f"{info['load_avg_1min']:.1f}")
 
 
 def measure(batches: list[int], paths: list[str], boxes: list[str]) -> list[dict]:

@@ -74,7 +74,7 @@ def import_schema_pending() -> str | None:
     pending (docs/real_vehicles.md); any other validation error is a real failure.
     """
     import evpipe
-    from evpipe.components.base import ConfigError
+    from evpipe.errors import ConfigError
     from evpipe.vehicles.fastsim_import import SCHEMA
 
     try:

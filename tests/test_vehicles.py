@@ -8,11 +8,11 @@ import copy
 import pytest
 import yaml
 
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
 from evpipe.vehicles.__main__ import main
 from evpipe.vehicles.fastsim_import import translate
 from evpipe.vehicles.write import write
-from tests.conftest import CONF, compose_cfg, import_schema_pending
+from tests.conftest import CONF, compose_cfg, import_schema_pending, needs_extra
 
 SHIPPED = {"zoe_ze50": "2022_Renault_Zoe_ZE50_R135.yaml",
            "model3_rwd": "2022 Tesla Model 3 RWD thrml.yaml",
@@ -186,20 +186,22 @@ def test_shipped_cars_validate(name):
     evpipe.validate(compose_cfg(f"vehicle={name}"))
 
 
+@needs_extra("peers", "fastsim")
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_cars_are_what_the_importer_writes_today(name):
-    fastsim_run = pytest.importorskip("evpipe.vehicles.fastsim_run")
-    fsim = pytest.importorskip("fastsim", reason="FASTSim (the peers extra) not installed")
+    from evpipe.vehicles import fastsim_run
+
     data = yaml.safe_load(fastsim_run.vehicle(SHIPPED[name]).to_yaml())
-    car = translate(data, f"FASTSim {fsim.__version__} resource {SHIPPED[name]}", name)
+    source = f"FASTSim {fastsim_run.version()} resource {SHIPPED[name]}"
+    car = translate(data, source, name)
     for group, values in car.configs.items():
         shipped = yaml.safe_load((CONF / group / f"{name}.yaml").read_text())
         shipped.pop("defaults", None)
         assert shipped == values, group
 
 
+@needs_extra("peers", "fastsim")
 def test_fastsim_runner_tolerates_trace_misses():
-    pytest.importorskip("fastsim", reason="FASTSim (the peers extra) not installed")
     from evpipe.vehicles import fastsim_run
 
     veh = fastsim_run.vehicle(SHIPPED["zoe_ze50"])

@@ -15,9 +15,8 @@ from pathlib import Path
 import yaml
 
 import evpipe
-from evpipe.components.base import ConfigError
-from evpipe.config import CONF_DIR
-from evpipe.errors import EvpipeError
+from evpipe.config import CONF_DIR, load_config
+from evpipe.errors import ConfigError, EvpipeError
 from evpipe.vehicles import fastsim_run
 from evpipe.vehicles.fastsim_import import REGEN_RULES, Imported, translate
 from evpipe.vehicles.write import write
@@ -54,7 +53,7 @@ def validate(name: str, conf_dir: Path) -> None:
     overrides = [f"vehicle={name}"]
     if conf_dir.resolve() != CONF_DIR:
         overrides.append(f"hydra.searchpath=[file://{conf_dir.resolve()}]")
-    evpipe.validate(evpipe.load_config(overrides))
+    evpipe.validate(load_config(overrides))
 
 
 def report(imported: Imported, written: list[Path]) -> None:
@@ -77,7 +76,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     except EvpipeError as exc:
         print(f"written, but evpipe does not validate vehicle={imported.name}: {exc}")
         return 1
-    print(f"validated: evpipe vehicle={imported.name}")
+    print(f"validated: python -m evpipe vehicle={imported.name}")
     return 0
 
 
@@ -94,7 +93,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="evpipe-vehicles", description=__doc__)
+    top = argparse.ArgumentParser(prog="python -m evpipe.vehicles", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
     imp = sub.add_parser("import", help="translate a FASTSim 3 BEV into evpipe configs")
     imp.add_argument("source", help="a FASTSim 3 vehicle YAML file, or a FASTSim resource name")
@@ -113,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return {"import": cmd_import, "list": cmd_list}[args.command](args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except EvpipeError as exc:
+        print(f"evpipe: error: {exc}", file=sys.stderr)
         return 2
 
 

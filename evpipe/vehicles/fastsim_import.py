@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
 
 #: FASTSim 3.1.0 constants that are not vehicle fields (docs/real_vehicles.md, "FASTSim's step").
 GRAVITY_MPS2 = 9.8

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import yaml
 
-from evpipe.components.base import ConfigError
 from evpipe.config import CONF_DIR
+from evpipe.errors import ConfigError
 from evpipe.vehicles.fastsim_import import LICENCE, Imported
 
 #: The whole car is one selection: `vehicle=<name>` overrides these groups with `<name>`.
