@@ -18,6 +18,7 @@ BENCHMARKS = [
     ["fastsim_compare.py"],  # the Zoe in FASTSim and evpipe side by side (peers extra)
     ["study.py"],            # the NSGA-II study wall time, end to end
     ["abc_nedc.py"],         # one NEDC with motor=pmsm_abc
+    ["analyses.py"],         # robustness, Sobol' indices, abc verification: budgets
 ]
 
 

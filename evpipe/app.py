@@ -2,7 +2,9 @@
 
 mode=simulate evaluates `design.points`; mode=optimize runs the study declared in `problem` and
 `optimizer`; mode=calibrate fits unspecified parameters (`calibration`); mode=reproduce compares
-with the paper. All record their runs and every evaluated design in the results store (`db.url`).
+with the paper; mode=robustness|verify analyse the picks of a stored `study`, mode=sensitivity
+computes sensitivity indices (evpipe.analysis). All record their runs and every evaluated design
+in the results store (`db.url`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from omegaconf import DictConfig
 from tabulate import tabulate
 
 import evpipe
+from evpipe import analysis
 from evpipe.contract import ALIASES
 from evpipe.db import Store
 from evpipe.decision import validate_rules
@@ -25,7 +28,6 @@ from evpipe.outputs import write_outputs, write_stored_outputs
 from evpipe.problem import Problem, design_points
 from evpipe.registry import Registry
 from evpipe.runinfo import output_dir, recorded_run
-
 
 
 def summary_table(wide: pd.DataFrame, labels: list[str]) -> str:
@@ -43,7 +45,7 @@ def _cell(value) -> str:
 
 def run_simulate(cfg: DictConfig, store, out_dir: Path | None) -> str:
     """Evaluate the design points, store them, write the contract CSVs and print a table."""
-    points = design_points(cfg)
+    points = design_points(cfg, store)
     X, labels = pd.DataFrame(list(points.values())), list(points)
     with recorded_run(store, cfg) as run_id:
         with Evaluator(cfg, store, run_id, variables=list(X.columns)) as evaluator:
@@ -67,6 +69,7 @@ def run_optimize(cfg: DictConfig, store, out_dir: Path | None) -> str:
         from evpipe import report
 
         report.select_and_trace(cfg, store, run_id)
+        analysis.after_study(cfg, store, run_id)
         print(f"report: {report.write_report(store, run_id)}")
     return run_id
 
@@ -77,6 +80,8 @@ RUNNERS.register("simulate", run_simulate)
 RUNNERS.register("optimize", run_optimize)
 RUNNERS.register("calibrate", "evpipe.calibrate:main")
 RUNNERS.register("reproduce", "evpipe.paper:main")
+for _mode in analysis.MODES:  # robustness, verify (the picks of `study`), sensitivity
+    RUNNERS.register(_mode, analysis.run_mode)
 
 
 def run(cfg: DictConfig) -> str:
@@ -86,6 +91,7 @@ def run(cfg: DictConfig) -> str:
     Problem.from_cfg(cfg)
     if cfg.mode == "optimize" and cfg.report:
         validate_rules(cfg)
+    analysis.validate(cfg)
     store = Store.from_config(cfg.db)
     return runner(cfg, store, output_dir())
 

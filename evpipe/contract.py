@@ -34,5 +34,6 @@ INTEGER_ALIASES = ("ns", "np")
 #: per-design quantities (no scenario prefix)
 PER_DESIGN = ("battery_mass_kg", *ALIASES)
 #: run modes the command line dispatches (the database records all but `reproduce`, which
-#: stores its designs as a simulate run and its study as an optimize run)
-MODES = ("simulate", "optimize", "calibrate", "reproduce")
+#: stores its designs as a simulate run and its study as an optimize run; `robustness` and
+#: `verify` analyse the picks of a stored study)
+MODES = ("simulate", "optimize", "calibrate", "reproduce", "robustness", "verify", "sensitivity")

@@ -235,7 +235,7 @@ class _Keys:
             hint = f"scenario {scenario!r} is not run (run: {list(self.run)})"
         else:
             hint = f"use one of {list(self.bare)} or <scenario>.<metric> (run: {list(self.run)})"
-        raise ConfigError(f"{where}.key: unknown {key!r}; {hint}")
+        raise ConfigError(f"{where}: unknown {key!r}; {hint}")
 
 
 def _objective(i: int, o: DictConfig, keys: _Keys) -> Objective:
@@ -243,12 +243,12 @@ def _objective(i: int, o: DictConfig, keys: _Keys) -> Objective:
     sense = o.get("sense")
     if sense not in SENSES:
         raise ConfigError(f"{where}.sense: {sense!r}; allowed: {list(SENSES)}")
-    return Objective(keys.check(where, o.get("key")), sense)
+    return Objective(keys.check(f"{where}.key", o.get("key")), sense)
 
 
 def _constraint(i: int, c: DictConfig, keys: _Keys) -> Constraint:
     where = f"problem.constraints[{i}]"
-    key = keys.check(where, c.get("key"))
+    key = keys.check(f"{where}.key", c.get("key"))
     low, high = c.get("min"), c.get("max")
     if low is None and high is None:
         raise ConfigError(f"{where}: {key} needs a min, a max or both")
@@ -257,3 +257,10 @@ def _constraint(i: int, c: DictConfig, keys: _Keys) -> Constraint:
     if low is not None and high is not None and low >= high:
         raise ConfigError(f"{where}: min ({low:g}) must be below max ({high:g}) for {key}")
     return Constraint(key, low, high)
+
+
+def check_keys(cfg: DictConfig, where: str, keys, variables: tuple[Variable, ...] = ()) -> list:
+    """Wide keys checked as objective keys are (a per-design name or `<scenario>.<metric>` of a
+    scenario the config runs); a one-line ConfigError naming `where[i]` otherwise."""
+    checker = _Keys(cfg, variables)
+    return [checker.check(f"{where}[{i}]", key) for i, key in enumerate(keys)]

@@ -18,7 +18,7 @@ from filelock import FileLock, Timeout
 
 from evpipe.db import CONTRACT_PAIRS, SCHEMA_VERSION, SchemaError, SQLError, Store, StoreError
 from evpipe.db.identity import design_keys, key_tuples
-from evpipe.db.schema import metadata, view_column
+from evpipe.db.schema import MIGRATIONS, metadata, view_column
 from tests.conftest import docs_page, postgres_schema
 
 HERE = Path(__file__).parent
@@ -64,17 +64,37 @@ def test_new_database_has_every_table_the_view_and_the_version(store):
     assert list(view.columns) == expected
 
 
-@pytest.mark.parametrize("delta", [-1, 1])
-def test_other_schema_version_refused_with_one_line_naming_file_and_versions(path, store, delta):
+@pytest.mark.parametrize("version", [0, SCHEMA_VERSION + 1])
+def test_other_schema_version_refused_with_one_line_naming_file_and_versions(path, store,
+                                                                             version):
+    """Newer, or older than every migration: refused (an older one with a migration upgrades)."""
     store.close()
     with duckdb.connect(str(path)) as con:
-        con.execute("UPDATE schema_version SET version = ?", [SCHEMA_VERSION + delta])
+        con.execute("UPDATE schema_version SET version = ?", [version])
     for read_only in (False, True):
         with pytest.raises(SchemaError) as err:
             Store(str(path), read_only=read_only)
         message = str(err.value)
         assert "\n" not in message and str(path) in message
-        assert str(SCHEMA_VERSION) in message and str(SCHEMA_VERSION + delta) in message
+        assert str(SCHEMA_VERSION) in message and str(version) in message
+
+
+def test_version_1_database_is_upgraded_in_place_keeping_its_rows(path, store):
+    run_id = store.start_run(experiment="old", mode="simulate", seed=0, config_yaml="{}",
+                             config_hash="h")
+    store.close()
+    added = [t.name for v in sorted(MIGRATIONS) for t in MIGRATIONS[v]]
+    with duckdb.connect(str(path)) as con:  # what evpipe with schema version 1 wrote
+        for name in added:
+            con.execute(f"DROP TABLE {name}")
+        con.execute("UPDATE schema_version SET version = 1")
+    with pytest.raises(SchemaError, match="open it once for writing"):
+        Store(str(path), read_only=True)
+    upgraded = Store(str(path))
+    assert set(added) <= _tables(upgraded) and upgraded.run(run_id)["experiment"] == "old"
+    assert upgraded.read_sql("SELECT version FROM schema_version")["version"].tolist() == [
+        SCHEMA_VERSION]
+    assert upgraded.pick_evaluations(run_id).empty
 
 
 def test_database_with_our_tables_but_no_version_is_not_mixed(path):

@@ -10,7 +10,6 @@ defaults:
   - vehicle: default    # after the components: a vehicle may select its own (vehicle=zoe_ze50)
   - scenario: nedc                          # driving cycles to run (one or a list)
   - performance: [acceleration, max_speed]  # performance tests to run (one or a list)
-  - design: paper_default                   # design point(s) for mode=simulate
   - sim: default
   - db: duckdb
   - problem: paper                          # variables, objectives, constraints
@@ -18,14 +17,21 @@ defaults:
   - decision: [min_battery_mass, min_gear_ratio, knee, weighted_sum, topsis, lexicographic]
   - evaluator: serial
   - calibration: paper                      # targets and parameters for mode=calibrate
+  - robustness: null                        # perturbations the picks are re-evaluated under
+  - verification: null                      # re-simulate the picks with another motor reading
+  - sensitivity: null                       # parameters and metrics for mode=sensitivity
+  - design: paper_default                   # design point(s) for mode=simulate (last: an
+                                            # exported design replaces the groups above)
   - override hydra/help: evpipe             # `evpipe --help`
   - _self_
 
 name: default          # experiment name recorded in the database and used for output folders
 mode: simulate         # simulate: design.points | optimize: the study | calibrate | reproduce
+                       # | robustness, verify: the picks of `study` | sensitivity
 seed: 0
 resume: null           # optimise only: a run_id or `latest` to continue an interrupted study
 report: true           # write a report under reports/<name>/<run_id>/ at the end of a study
+study: null            # mode=robustness|verify: the stored study (run_id or latest) to analyse
 
 hydra:
   run:

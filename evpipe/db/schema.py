@@ -3,13 +3,17 @@
 No foreign keys: DuckDB rejects UPDATEs of rows that other tables reference, and a run's status
 is updated in place. Integer primary keys use an explicit Sequence (duckdb-engine needs it) and the
 schema is never reflected (reflection breaks with duckdb-engine on SQLAlchemy >= 2.0.45).
+
+Versions: a database records the SCHEMA_VERSION that created it. `MIGRATIONS[v]` upgrades a
+database of version v to v + 1 in place; they only add (tables), so every row a database holds
+keeps its meaning. Version 2 added `pick_evaluations` and `sensitivity_indices`.
 """
 
 import sqlalchemy as sa
 
 from evpipe.contract import ALIASES, CONTRACT_PAIRS, INTEGER_ALIASES
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 RUN_STATUSES = ("running", "finished", "failed", "interrupted")
 DESIGN_STATUSES = ("ok", "failed")
@@ -117,9 +121,39 @@ selections = sa.Table(
     sa.Column("rank", sa.Integer, nullable=False),
 )
 
+pick_evaluations = sa.Table(
+    "pick_evaluations",
+    metadata,
+    sa.Column("run_id", sa.Text, nullable=False),  # the analysis run that evaluated it
+    sa.Column("analysis", sa.Text, nullable=False),  # robustness | verification
+    sa.Column("source_run_id", sa.Text, nullable=False),  # the study whose pick it is
+    sa.Column("pick_design_id", sa.BigInteger, nullable=False),
+    sa.Column("design_id", sa.BigInteger, nullable=False),  # the evaluation (a designs row)
+    sa.Column("case_label", sa.Text, nullable=False),
+    sa.Column("case_json", sa.Text, nullable=False),
+)
+
+sensitivity_indices = sa.Table(
+    "sensitivity_indices",
+    metadata,
+    sa.Column("run_id", sa.Text, nullable=False),
+    sa.Column("method", sa.Text, nullable=False),  # sobol | morris
+    sa.Column("metric", sa.Text, nullable=False),  # the wide key, e.g. nedc.energy_wh_per_km
+    sa.Column("parameter", sa.Text, nullable=False),
+    sa.Column("parameter_2", sa.Text),  # the second parameter of a second-order index
+    sa.Column("statistic", sa.Text, nullable=False),  # S1, ST, S2 | mu, mu_star, sigma
+    sa.Column("value", sa.Double),
+    sa.Column("conf", sa.Double),  # half-width of the confidence interval (NULL: none)
+    sa.Column("conf_level", sa.Double),
+)
+
+#: version -> the tables a database of that version lacks; created when it is opened for writing
+MIGRATIONS = {1: (pick_evaluations, sensitivity_indices)}
+
 # PostgreSQL plans the view's join with these; DuckDB's zone maps do without (ART indexes would
 # only slow its bulk inserts).
-for _table, _cols in ((designs, ("run_id",)), (metrics, ("design_id",)), (traces, ("design_id",))):
+for _table, _cols in ((designs, ("run_id",)), (metrics, ("design_id",)), (traces, ("design_id",)),
+                      (pick_evaluations, ("source_run_id",))):
     sa.Index(f"ix_{_table.name}_{'_'.join(_cols)}", *(_table.c[c] for c in _cols)).ddl_if(
         dialect="postgresql"
     )

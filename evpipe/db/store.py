@@ -211,11 +211,29 @@ class Store:
                 "or use another db.url"
             )
         if found < s.SCHEMA_VERSION:
+            self._migrate(conn, found)
+
+    def _migrate(self, conn: sa.Connection, found: int) -> None:
+        """Upgrade a database of an older schema version in place (`schema.MIGRATIONS`)."""
+        steps = range(found, s.SCHEMA_VERSION)
+        if any(v not in s.MIGRATIONS for v in steps):
             raise SchemaError(
                 f"{self.db.label} has schema version {found}; this evpipe "
                 f"{__version__} needs version {s.SCHEMA_VERSION} and has no "
                 "migration from it: use another db.url"
             )
+        if self.read_only:
+            raise SchemaError(
+                f"{self.db.label} has schema version {found}; this evpipe {__version__} needs "
+                f"version {s.SCHEMA_VERSION}: open it once for writing (any `python -m evpipe` "
+                "run with this db.url) to upgrade it in place"
+            )
+        for version in steps:
+            for table in s.MIGRATIONS[version]:
+                table.create(conn, checkfirst=True)
+        conn.execute(s.schema_version.update().values(version=s.SCHEMA_VERSION))
+        log.info("upgraded %s from schema version %d to %d", self.db.label, found,
+                 s.SCHEMA_VERSION)
 
     def _create_schema(self, conn: sa.Connection) -> None:
         s.metadata.create_all(conn, checkfirst=False)
@@ -560,6 +578,56 @@ class Store:
             )
             if records:
                 conn.execute(s.selections.insert(), records)
+
+    def design(self, design_id: int) -> dict:
+        """The designs row of `design_id` as a dict (StoreError if there is none)."""
+        query = s.designs.select().where(s.designs.c.design_id == int(design_id))
+        with self.db.begin() as conn:
+            row = conn.execute(query).mappings().first()
+        if row is None:
+            raise StoreError(f"design_id {int(design_id)}: no such design in {self.db.label}")
+        return dict(row)
+
+    # analyses of picks ----------------------------------------------------------------------
+    def write_pick_evaluations(self, run_id: str, rows: pd.DataFrame) -> None:
+        """Link evaluations of `run_id` to the picks they re-evaluate (one transaction).
+
+        `rows`: analysis, source_run_id, pick_design_id, design_id, case_label, case_json.
+        """
+        frame = rows.reset_index(drop=True).assign(run_id=run_id)
+        missing = [c.name for c in s.pick_evaluations.columns if c.name not in frame.columns]
+        if missing:
+            raise ValueError(f"pick evaluations lack column(s) {missing}")
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            _bulk_insert(conn, s.pick_evaluations, frame)
+
+    def pick_evaluations(self, source_run_id: str, analysis: str | None = None) -> pd.DataFrame:
+        """The evaluations linked to the picks of a study (newest analysis run last)."""
+        t = s.pick_evaluations
+        query = (sa.select(t).where(t.c.source_run_id == source_run_id)
+                 .order_by(t.c.run_id, t.c.pick_design_id, t.c.design_id))
+        if analysis is not None:
+            query = query.where(t.c.analysis == analysis)
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), {"pick_design_id": "int64", "design_id": "int64"})
+
+    def write_sensitivity_indices(self, run_id: str, indices: pd.DataFrame) -> None:
+        """Store a sensitivity run's indices (replacing any stored for the same run)."""
+        t = s.sensitivity_indices
+        frame = indices.reset_index(drop=True).assign(run_id=run_id)
+        with self.db.begin() as conn:
+            self._require_run(conn, run_id)
+            conn.execute(t.delete().where(t.c.run_id == run_id))
+            if len(frame):
+                _bulk_insert(conn, t, frame)
+
+    def sensitivity_indices(self, run_id: str) -> pd.DataFrame:
+        """The stored indices of a sensitivity run."""
+        t = s.sensitivity_indices
+        query = sa.select(t).where(t.c.run_id == run_id)
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), {"value": "float64", "conf": "float64"})
 
     def write_traces(self, design_id: int, traces_df: pd.DataFrame) -> None:
         """Store a design's time series (replacing earlier traces of the same scenarios)."""

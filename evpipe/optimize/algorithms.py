@@ -1,8 +1,8 @@
 """pymoo side of a study: the vectorised Problem, the integer repair and the algorithms.
 
 `make_algorithm(opt, problem)` builds the algorithm named by `optimizer.kind` (a builder of
-`ALGORITHMS`: nsga2, nsga3, ctaea, random, grid) and returns it with the number of generations
-it runs.
+`ALGORITHMS`: nsga2, nsga3, ctaea, random, grid, lhs, sobol) and returns it with the number of
+generations it runs.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from pymoo.util.ref_dirs import get_reference_directions
 
 from evpipe.errors import ConfigError
 from evpipe.evaluate import Batch, Evaluator
+from evpipe.optimize import qmc
 from evpipe.problem import Problem
 from evpipe.registry import Registry
 
@@ -116,7 +117,8 @@ class RandomSearch(_Archiving):
 
 
 class GridSearch(_Archiving):
-    """A full-factorial design of experiments, evaluated `batch_size` points per generation."""
+    """Fixed points (a full-factorial grid, a Latin hypercube, Sobol' points), evaluated
+    `batch_size` points per generation."""
 
     def __init__(self, points: np.ndarray, batch_size: int, **kwargs):
         super().__init__(**kwargs)
@@ -210,5 +212,14 @@ def _random(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorith
 @ALGORITHMS.register("grid")
 def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     points = grid_points(problem, opt.levels)
+    batch = count_setting(opt, "batch_size")
+    return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)
+
+
+@ALGORITHMS.register("lhs")
+@ALGORITHMS.register("sobol")
+def _space_filling(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
+    """A Latin hypercube or Sobol' design of experiments (evpipe.optimize.qmc)."""
+    points = qmc.points(opt, problem, count_setting(opt, "n_samples", 2))
     batch = count_setting(opt, "batch_size")
     return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)

@@ -1,6 +1,7 @@
 """`evpipe-report run=<run_id|latest> [db=<url or path>] [out=<folder>] [name=<experiment>]
 [select=auto|never]`: write a run's report from the database. `sweep=<multirun dir|latest>`
-instead of `run=` writes one page comparing the jobs of a multirun sweep (evpipe.report.sweep).
+instead of `run=` writes one page comparing the jobs of a multirun sweep, `compare=A,B,...` (or
+`run=A,B,...`) one page comparing the given runs side by side (evpipe.report.sweep).
 
 `run=latest` is the newest optimisation run (of experiment `name` if given), or the newest run
 of any mode when there is none; the command says which run it picked. `out` is the report's
@@ -18,17 +19,18 @@ import sys
 
 from omegaconf import OmegaConf
 
+from evpipe.analysis.report import shown_run
 from evpipe.db import DEFAULT_URL, Store, StoreError
 from evpipe.decision import DecisionError
 from evpipe.report import sweep
 from evpipe.report.trace import select_and_trace
 from evpipe.report.write import write_report
 
-USAGE = ("evpipe-report run=<run_id|latest>|sweep=<multirun dir|latest> "
-         "[db=<url or path>] [out=<folder>] [name=<experiment>] [select=auto|never] "
-         "[svg=false|true]")
-ALLOWED = {"run": None, "sweep": None, "db": DEFAULT_URL, "out": None, "name": None,
-           "select": "auto", "svg": "false"}
+USAGE = ("evpipe-report run=<run_id|latest>|sweep=<multirun dir|latest>|"
+         "compare=<run_id>,<run_id>[,...] [db=<url or path>] [out=<folder>] [name=<experiment>] "
+         "[select=auto|never] [svg=false|true]")
+ALLOWED = {"run": None, "sweep": None, "compare": None, "db": DEFAULT_URL, "out": None,
+           "name": None, "select": "auto", "svg": "false"}
 
 
 def parse(argv: list[str]) -> dict:
@@ -43,9 +45,11 @@ def parse(argv: list[str]) -> dict:
             raise SystemExit(f"error: unknown argument {arg!r}; allowed: {', '.join(ALLOWED)}"
                              f"\nusage: {USAGE}")
         args[key] = value
-    if bool(args["run"]) == bool(args["sweep"]):
-        raise SystemExit(f"error: give one of run=<run_id|latest> or sweep=<dir|latest>"
-                         f"\nusage: {USAGE}")
+    if args["run"] and "," in args["run"]:
+        args["compare"], args["run"] = args["run"], None
+    if sum(bool(args[k]) for k in ("run", "sweep", "compare")) != 1:
+        raise SystemExit(f"error: give one of run=<run_id|latest>, sweep=<dir|latest> or "
+                         f"compare=<run_id>,<run_id>\nusage: {USAGE}")
     if args["select"] not in ("auto", "never"):
         raise SystemExit(f"error: select={args['select']!r}; allowed: auto, never")
     if args["svg"] not in ("false", "true"):
@@ -75,27 +79,41 @@ def note(message: str) -> None:
 
 def run_plan(store: Store, args: dict):
     """`run=`: the run to report, and the run itself if it still needs its picks."""
-    run_id = resolve_run(store, args["run"], args["name"])
+    run_id = shown_run(store, resolve_run(store, args["run"], args["name"]))
     picked = not store.read_sql(
         "SELECT design_id FROM selections WHERE run_id = :r", {"r": run_id}
     ).empty
-    cfg = OmegaConf.create(store.run(run_id)["config_yaml"])
-    return run_id, [] if picked else [(run_id, cfg)]
+    run = store.run(run_id)
+    needs = not picked and run["mode"] != "sensitivity"  # sensitivity samples are not a study
+    return run_id, [(run_id, OmegaConf.create(run["config_yaml"]))] if needs else []
+
+
+def _unpicked(store: Store, runs: sweep.RunSet) -> list:
+    """The runs of a set that have designs but no stored picks, with their configs."""
+    jobs = sweep.load_jobs(store, runs)
+    todo = jobs[(jobs["picked"] == 0) & (jobs["designs"] > 0)]
+    return list(zip(todo["run_id"], todo["cfg"], strict=True))
 
 
 def sweep_plan(store: Store, args: dict):
     """`sweep=`: the sweep folder to report, and its jobs that still need their picks."""
     sweep_dir = sweep.resolve_sweep(store, args["sweep"], args["name"])
-    jobs = sweep.load_jobs(store, sweep_dir)
-    todo = jobs[(jobs["picked"] == 0) & (jobs["designs"] > 0)]
-    return sweep_dir, list(zip(todo["run_id"], todo["cfg"], strict=True))
+    return sweep_dir, _unpicked(store, sweep.RunSet.sweep(sweep_dir))
+
+
+def compare_plan(store: Store, args: dict):
+    """`compare=`: the runs to compare, and those that still need their picks."""
+    run_ids = sweep.resolve_runs(store, args["compare"])
+    return run_ids, _unpicked(store, sweep.RunSet.runs(run_ids))
 
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = parse(sys.argv[1:] if argv is None else argv)
-    plan, write = (sweep_plan, sweep.write_sweep_report) if args["sweep"] else (
-        run_plan, write_report)
+    plan, write = (
+        (sweep_plan, sweep.write_sweep_report) if args["sweep"] else
+        (compare_plan, sweep.write_compare_report) if args["compare"] else
+        (run_plan, write_report))
     try:
         with Store(args["db"], read_only=True) as store:  # never creates a database by typo
             target, todo = plan(store, args)

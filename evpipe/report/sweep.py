@@ -1,16 +1,19 @@
-"""`python -m evpipe.report sweep=<dir|latest>`: one page comparing the jobs of a multirun sweep.
+"""One page comparing studies: the jobs of a multirun sweep (`python -m evpipe.report
+sweep=<dir|latest>`) or any runs (`python -m evpipe.report compare=<run_id>,<run_id>,...`).
 
 The jobs of a sweep are the runs sharing `runs.sweep_dir` (Hydra's sweep folder, recorded by
-every job). The page shows each job's swept overrides and design counts, their Pareto fronts
-overlaid, the ranges over each front (like the paper's Table 2, one column per job) and every
-rule's pick per job; each table with the SQL that produced it. It is written to
-`<out>/sweeps/<sweep folder's parent>_<sweep folder>/{index.html, report.md, fronts.png/svg}`.
+every job). The page shows each run's differing overrides and design counts, their Pareto fronts
+overlaid, the ranges over each front (like the paper's Table 2, one column per run) and every
+rule's pick per run; each table with the SQL that produced it. It is written to
+`<out>/sweeps/<sweep folder's parent>_<sweep folder>/` or `<out>/compare/<run_id>_<run_id>.../`
+(index.html, report.md, fronts.png/svg).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -48,8 +51,38 @@ def resolve_sweep(store: Store, sweep: str, name: str | None = None) -> str:
     return path
 
 
-def jobs_sql(sweep_dir: str) -> str:
-    """Each job of the sweep with its overrides and design counts."""
+@dataclass(frozen=True)
+class RunSet:
+    """The runs a page compares: a condition on `runs r`, a title and the page's folder."""
+
+    where: str
+    title: str
+    folder: Path
+
+    @classmethod
+    def sweep(cls, sweep_dir: str) -> RunSet:
+        return cls(f"r.sweep_dir = {sql.literal(sweep_dir)}", f"evpipe sweep report: {sweep_dir}",
+                   Path("sweeps") / "_".join(Path(sweep_dir).parts[-2:]))
+
+    @classmethod
+    def runs(cls, run_ids: list[str]) -> RunSet:
+        ids = ", ".join(sql.literal(r) for r in run_ids)
+        return cls(f"r.run_id IN ({ids})", f"evpipe comparison: {', '.join(run_ids)}",
+                   Path("compare") / "_".join(run_ids))
+
+
+def resolve_runs(store: Store, text: str) -> list[str]:
+    """The run_ids of `compare=A,B,...` (each must be stored; at least two, no repeats)."""
+    run_ids = [r.strip() for r in text.split(",") if r.strip()]
+    if len(run_ids) < 2 or len(set(run_ids)) != len(run_ids):
+        raise StoreError(f"compare={text}: give two or more distinct run_ids, comma-separated")
+    for run_id in run_ids:
+        store.run(run_id)  # StoreError for an unknown one
+    return run_ids
+
+
+def jobs_sql(where: str) -> str:
+    """Each run of the set with its overrides and design counts."""
     return (
         "SELECT r.job_num, r.run_id, r.experiment, r.status, r.overrides,\n"
         "  COUNT(d.design_id) AS designs,\n"
@@ -59,14 +92,14 @@ def jobs_sql(sweep_dir: str) -> str:
         "  (SELECT COUNT(*) FROM pareto p WHERE p.run_id = r.run_id) AS pareto,\n"
         "  (SELECT COUNT(DISTINCT s.rule) FROM selections s WHERE s.run_id = r.run_id) AS picked\n"
         "FROM runs r LEFT JOIN designs d ON d.run_id = r.run_id\n"
-        f"WHERE r.sweep_dir = {sql.literal(sweep_dir)}\n"
+        f"WHERE {where}\n"
         "GROUP BY r.job_num, r.run_id, r.experiment, r.status, r.overrides, r.started_at\n"
         "ORDER BY r.job_num, r.started_at"
     )
 
 
-def ranges_sql(sweep_dir: str, keys, variables, dialect: str) -> str:
-    """Per job: size of the stored Pareto set and min / max of each key over it."""
+def ranges_sql(where: str, keys, variables, dialect: str) -> str:
+    """Per run: size of the stored Pareto set and min / max of each key over it."""
     cols = ["r.job_num", "r.run_id", 'COUNT(DISTINCT d.design_id) AS "number of solutions"']
     for key in keys:
         expr = sql.value_expr(key, variables, dialect)
@@ -81,13 +114,13 @@ def ranges_sql(sweep_dir: str, keys, variables, dialect: str) -> str:
         "FROM runs r JOIN pareto p ON p.run_id = r.run_id\n"
         "JOIN designs d ON d.design_id = p.design_id\n"
         "LEFT JOIN metrics m ON m.design_id = d.design_id\n"
-        f"WHERE r.sweep_dir = {sql.literal(sweep_dir)}\n"
-        "GROUP BY r.job_num, r.run_id\nORDER BY r.job_num, r.run_id"
+        f"WHERE {where}\n"
+        "GROUP BY r.job_num, r.run_id, r.started_at\nORDER BY r.job_num, r.started_at, r.run_id"
     )
 
 
-def selections_sql(sweep_dir: str, rules, keys, variables, dialect: str) -> str:
-    """Every rule's first pick in every job: design vector and objectives."""
+def selections_sql(where: str, rules, keys, variables, dialect: str) -> str:
+    """Every rule's first pick in every run: design vector and objectives."""
     cols = ["s.rule", "r.job_num", "s.run_id", "d.design_id"]
     cols += [f"{sql.value_expr(k, variables, dialect)} AS {sql.ident(k)}" for k in keys]
     order = " ".join(f"WHEN {sql.literal(r)} THEN {i}" for i, r in enumerate(rules, start=1))
@@ -97,10 +130,10 @@ def selections_sql(sweep_dir: str, rules, keys, variables, dialect: str) -> str:
         "FROM selections s JOIN runs r ON r.run_id = s.run_id\n"
         "JOIN designs d ON d.design_id = s.design_id\n"
         "LEFT JOIN metrics m ON m.design_id = d.design_id\n"
-        f"WHERE r.sweep_dir = {sql.literal(sweep_dir)} AND s.rank = 1\n"
-        "GROUP BY s.rule, r.job_num, s.run_id, d.design_id, d.ns, d.np, d.emf, d.rg, "
-        "d.params_json, d.battery_mass_kg, d.constraint_violation\n"
-        f"ORDER BY {rule_order}, s.rule, r.job_num, s.run_id"
+        f"WHERE {where} AND s.rank = 1\n"
+        "GROUP BY s.rule, r.job_num, r.started_at, s.run_id, d.design_id, d.ns, d.np, d.emf, "
+        "d.rg, d.params_json, d.battery_mass_kg, d.constraint_violation\n"
+        f"ORDER BY {rule_order}, s.rule, r.job_num, r.started_at, s.run_id"
     )
 
 
@@ -114,10 +147,12 @@ def swept(overrides: pd.Series) -> pd.DataFrame:
 
 
 def job_labels(jobs: pd.DataFrame) -> dict[str, str]:
-    """run_id -> `job N` (with the run_id when a job number repeats)."""
+    """run_id -> `job N` (with the run_id when a job number repeats), or `<experiment> <run_id>`
+    for a run outside a sweep."""
     repeated = jobs["job_num"].duplicated(keep=False)
-    return {rid: f"job {n}" + (f" ({rid})" if rep else "")
-            for rid, n, rep in zip(jobs["run_id"], jobs["job_num"], repeated, strict=True)}
+    return {rid: f"{exp} {rid}" if pd.isna(n) else f"job {n}" + (f" ({rid})" if rep else "")
+            for rid, exp, n, rep in zip(jobs["run_id"], jobs["experiment"], jobs["job_num"],
+                                        repeated, strict=True)}
 
 
 def _ranges_frame(frame: pd.DataFrame, keys, labels: dict[str, str]) -> pd.DataFrame:
@@ -187,11 +222,11 @@ def _common_objectives(cfgs) -> list[str]:
     return [k for k in per_job[0] if all(k in keys for keys in per_job)]
 
 
-def load_jobs(store: Store, sweep_dir: str) -> pd.DataFrame:
-    """The sweep's runs (job_num order) with their config and the counts of `jobs_sql`."""
-    jobs = store.read_sql(jobs_sql(sweep_dir))
+def load_jobs(store: Store, runs: RunSet) -> pd.DataFrame:
+    """The set's runs (job_num, then start order) with their config and `jobs_sql`'s counts."""
+    jobs = store.read_sql(jobs_sql(runs.where))
     configs = store.read_sql(
-        "SELECT run_id, config_yaml FROM runs WHERE sweep_dir = :d", {"d": sweep_dir}
+        f"SELECT r.run_id, r.config_yaml FROM runs r WHERE {runs.where}"
     ).set_index("run_id")["config_yaml"]
     jobs["cfg"] = [OmegaConf.create(configs[rid]) for rid in jobs["run_id"]]
     return jobs
@@ -220,7 +255,26 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
                        out_dir: Path | str | None = None, svg: bool = False) -> Path:
     """Write the sweep's comparison page into <out_root>/sweeps/<sweep>/ (or `out_dir`) from the
     database alone; returns index.html's path."""
-    jobs = load_jobs(store, sweep_dir)
+    intro = (f"{{n}} job(s) of the multirun in {sweep_dir}, read from {store.db.label}. "
+             "Swept overrides are those that differ between the jobs' runs.overrides. Each "
+             "job's own report: evpipe-report run=<run_id>.")
+    return write_comparison(store, RunSet.sweep(sweep_dir), intro, out_root, out_dir, svg)
+
+
+def write_compare_report(store: Store, run_ids: list[str], out_root: Path | str = "reports",
+                         out_dir: Path | str | None = None, svg: bool = False) -> Path:
+    """Write the page comparing the given runs side by side into <out_root>/compare/<run_ids>/
+    (or `out_dir`); returns index.html's path."""
+    intro = (f"{{n}} runs side by side, read from {store.db.label}. The overrides shown are "
+             "those that differ between the runs' runs.overrides. Each run's own report: "
+             "evpipe-report run=<run_id>.")
+    return write_comparison(store, RunSet.runs(run_ids), intro, out_root, out_dir, svg)
+
+
+def write_comparison(store: Store, runs: RunSet, intro: str, out_root: Path | str,
+                     out_dir: Path | str | None, svg: bool) -> Path:
+    """Write the comparison page of a set of runs (`intro` with {n}: the number of runs)."""
+    jobs = load_jobs(store, runs)
     labels = job_labels(jobs)
     keys = _common_objectives(jobs["cfg"])
     loaded = {rid: load_wide(store, rid) for rid in jobs["run_id"]}
@@ -230,23 +284,20 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
     limits = [k for cfg in jobs["cfg"] for k, _, _ in constraints_of(cfg)]
     ranged = list(dict.fromkeys([*shown, *limits]))
     spec = (variables, store.db.dialect)
-    ranges = ranges_sql(sweep_dir, ranged, *spec)
-    picks_sql = selections_sql(sweep_dir, rules, shown, *spec)
+    ranges = ranges_sql(runs.where, ranged, *spec)
+    picks_sql = selections_sql(runs.where, rules, shown, *spec)
     picks = store.read_sql(picks_sql)
     picks.insert(1, "job", [labels[r] for r in picks["run_id"]])
     fronts = _fronts(store, jobs, {rid: w for rid, (w, _) in loaded.items()}, labels, keys)
 
-    out = Path(out_dir) if out_dir else Path(out_root) / "sweeps" / "_".join(
-        Path(sweep_dir).parts[-2:])
+    out = Path(out_dir) if out_dir else Path(out_root) / runs.folder
     out.mkdir(parents=True, exist_ok=True)
     blocks = [
-        Heading(1, f"evpipe sweep report: {sweep_dir}"),
-        Para(f"{len(jobs)} job(s) of the multirun in {sweep_dir}, read from {store.db.label}. "
-             "Swept overrides are those that differ between the jobs' runs.overrides. Each "
-             "job's own report: evpipe-report run=<run_id>."),
+        Heading(1, runs.title),
+        Para(intro.format(n=len(jobs))),
         Heading(2, "Jobs", "jobs"),
         Table("table-jobs", "Jobs: swept overrides (parsed from runs.overrides) and designs "
-              "evaluated", jobs_sql(sweep_dir), _jobs_frame(jobs, labels)),
+              "evaluated", jobs_sql(runs.where), _jobs_frame(jobs, labels)),
         Heading(2, "Pareto fronts", "fronts"),
         *_front_blocks(fronts, keys, picks, out, svg),
         Table("table-ranges", "Ranges over each job's stored Pareto set (like the paper's "
@@ -257,6 +308,6 @@ def write_sweep_report(store: Store, sweep_dir: str, out_root: Path | str = "rep
               picks),
     ]
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
-    (out / "index.html").write_text(html(f"evpipe sweep {sweep_dir}", blocks), encoding="utf-8")
-    log.info("sweep report written to %s", out / "index.html")
+    (out / "index.html").write_text(html(runs.title, blocks), encoding="utf-8")
+    log.info("comparison written to %s", out / "index.html")
     return out / "index.html"

@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 from omegaconf import OmegaConf
 
+from evpipe.analysis import report as analysis_report
 from evpipe.decision import DecisionError, select
 from evpipe.report import figures, sql
 from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
@@ -150,7 +151,8 @@ def _trace_figures(data: RunData) -> tuple[list[FigureRef], list[Job]]:
     return [FigureRef("traces", caption)], [("traces", figures.traces, (picked,))]
 
 
-def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list) -> list:
+def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list,
+            analyses: list) -> list:
     run = data.run
     front_figs = [figs[n] for n in ("front_matrix", "fronts_2d", "parallel") if n in figs]
     front = ("stored by the optimiser" if data.front_stored else
@@ -172,6 +174,7 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
         blocks += [Heading(2, "Convergence", "convergence"), figs["convergence"],
                    tabs["generations"]]
     blocks += [
+        *analyses,
         Heading(2, "Pareto set", "pareto-set"), tabs["front"],
         Heading(2, "Configuration", "config"),
         Code(OmegaConf.to_yaml(data.cfg), "yaml", "Full resolved configuration of the run"),
@@ -182,11 +185,17 @@ def _blocks(data: RunData, tabs: dict[str, Table], figs: dict, trace_figs: list)
 def write_report(store, run_id: str, out_root: Path | str = "reports",
                  out_dir: Path | str | None = None, svg: bool = False) -> Path:
     """Write <out_root>/<experiment>/<run_id>/, or `out_dir` when given (index.html, report.md,
-    figures as PNG, and SVG with `svg`) from the database alone; returns index.html's path."""
+    figures as PNG, and SVG with `svg`) from the database alone; returns index.html's path. A
+    sensitivity run gets its own page; a robustness or verification run is shown in its study's
+    report."""
+    if store.run(run_id)["mode"] == "sensitivity":
+        return analysis_report.write_sensitivity_report(store, run_id, out_root, out_dir, svg)
+    run_id = analysis_report.shown_run(store, run_id)
     with helper_process() as helper:  # it starts up while the database is read
         with store.session():  # every read in one open of the database
             data = load(store, run_id)
             tabs = tables(store, data)
+            analyses, analysis_jobs = analysis_report.study_sections(store, run_id)
         out = Path(out_dir) if out_dir else report_dir(out_root, data.run["experiment"], run_id)
         out.mkdir(parents=True, exist_ok=True)
         for pattern in OUTPUTS:
@@ -194,10 +203,11 @@ def write_report(store, run_id: str, out_root: Path | str = "reports",
                 old.unlink()
         figs, jobs = _figures(data)
         trace_figs, trace_jobs = _trace_figures(data)
-        draw_all(out, *split(jobs + trace_jobs), helper, svg)  # about half in the helper
-    for ref in [*figs.values(), *trace_figs]:
+        # about half in the helper meanwhile
+        draw_all(out, *split(jobs + trace_jobs + analysis_jobs), helper, svg)
+    for ref in [*figs.values(), *trace_figs, *(b for b in analyses if isinstance(b, FigureRef))]:
         ref.svg = svg
-    blocks = _blocks(data, tabs, figs, trace_figs)
+    blocks = _blocks(data, tabs, figs, trace_figs, analyses)
     title = f"evpipe report {data.run['experiment']} {run_id}"
     (out / "report.md").write_text(markdown(blocks), encoding="utf-8")
     (out / "index.html").write_text(html(title, blocks), encoding="utf-8")
