@@ -148,11 +148,16 @@ class Problem:
         return np.asarray(violation) <= 0.0
 
 
-def design_points(cfg: DictConfig) -> dict[str, dict]:
-    """The configured design points by label (`design_<i>` when a point has none)."""
+def design_points(cfg: DictConfig, store=None) -> dict[str, dict]:
+    """The configured design points by label (`design_<i>` when a point has none). With the
+    results `store`, a point `{design_id: N}` is stored design N (evpipe.analysis.reuse)."""
     points = OmegaConf.to_container(cfg.design.points, resolve=True) or []
     if not points:
         raise ConfigError("design.points: empty; give at least one {ns, np, emf, rg} point")
+    if store is not None:
+        from evpipe.analysis.reuse import resolve_points
+
+        points = resolve_points(points, store, cfg)
     return {str(p.pop("label", f"design_{i}")): p for i, p in enumerate(points)}
 
 

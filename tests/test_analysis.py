@@ -19,14 +19,14 @@ from hydra import compose, initialize_config_dir
 import evpipe
 from evpipe.analysis import common, reuse, robustness, sensitivity, verification
 from evpipe.analysis.report import write_sensitivity_report
-from evpipe.app import design_points, run_simulate
+from evpipe.app import run_simulate
 from evpipe.components.base import ConfigError
 from evpipe.db import Store
 from evpipe.evaluate import Evaluator
 from evpipe.export import main as export_main
 from evpipe.optimize import qmc
 from evpipe.optimize.algorithms import make_algorithm
-from evpipe.problem import Problem
+from evpipe.problem import Problem, design_points
 from evpipe.report import write_report
 from evpipe.report.__main__ import main as report_main
 from evpipe.runinfo import run_record
@@ -316,8 +316,9 @@ def test_design_points_by_id_take_the_stored_design(study, tmp_path):
     cfg = compose_cfg(*SHORT, f"db.url={study.cfg.db.url}", "db.cache=false", "mode=simulate",
                       f"design.points=[{{design_id: {first}}}, "
                       f"{{design_id: {first}, rg: 6.5, label: slower}}]")
-    X, labels = design_points(cfg, study.store)
-    assert labels == [f"design_{first}", "slower"]
+    points = design_points(cfg, study.store)
+    assert list(points) == [f"design_{first}", "slower"]
+    X = pd.DataFrame(list(points.values()))
     assert X[["ns", "np", "emf"]].iloc[1].tolist() == [80, 4, 0.251] and X["rg"].tolist() == [
         6.1, 6.5]
     run_id = run_simulate(cfg, study.store, tmp_path)
@@ -393,8 +394,8 @@ def test_compare_report_puts_two_studies_side_by_side(study, tmp_path, capsys):
     db = study.cfg.db.url.removeprefix("duckdb:///")
     runs = f"{study.run_id},{other.run_id}"
     for arg in (f"compare={runs}", f"run={runs}"):
-        assert report_main([arg, f"db={db}", f"out={tmp_path}"]) == 0
-    index = tmp_path / "compare" / runs.replace(",", "_") / "index.html"
+        assert report_main([arg, f"db={db}", f"out={tmp_path / 'page'}"]) == 0
+    index = tmp_path / "page" / "index.html"
     assert capsys.readouterr().out.strip().splitlines()[-1] == str(index)
     md = index.with_name("report.md").read_text()
     assert md.count("min_battery_mass |") == 2 and other.run_id in md

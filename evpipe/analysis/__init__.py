@@ -15,7 +15,7 @@ import logging
 
 from omegaconf import DictConfig
 
-from evpipe.components.base import ConfigError
+from evpipe.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -49,17 +49,21 @@ def after_study(cfg: DictConfig, store, run_id: str) -> None:
             return
 
 
-def run_mode(cfg: DictConfig, store) -> tuple[str, str | None]:
-    """mode=robustness|verify on the picks of `cfg.study`, or mode=sensitivity. Returns the
-    analysis run and the run whose report shows it."""
+def run_mode(cfg: DictConfig, store, out_dir=None) -> str:
+    """The runner of mode=robustness|verify (the picks of `cfg.study`) and mode=sensitivity;
+    then the report that shows the analysis when `report` is true. Returns the run_id."""
+    from evpipe import report
     from evpipe.analysis import common, robustness, sensitivity, verification
 
     if cfg.mode == "sensitivity":
-        run_id = sensitivity.run(cfg, store)
-        return run_id, run_id
-    study = common.study_run(store, cfg.get("study"))
-    group, module = {"robustness": ("robustness", robustness),
-                     "verify": ("verification", verification)}[cfg.mode]
-    if cfg.get(group) is None:
-        raise ConfigError(f"mode={cfg.mode}: choose the analysis with {group}=<option>")
-    return module.run(cfg, store, study), study
+        run_id = shown = sensitivity.run(cfg, store)
+    else:
+        shown = common.study_run(store, cfg.get("study"))
+        group, module = {"robustness": ("robustness", robustness),
+                         "verify": ("verification", verification)}[cfg.mode]
+        if cfg.get(group) is None:
+            raise ConfigError(f"mode={cfg.mode}: choose the analysis with {group}=<option>")
+        run_id = module.run(cfg, store, shown)
+    if cfg.report:
+        print(f"report: {report.write_report(store, shown)}")
+    return run_id

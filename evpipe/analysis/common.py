@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
 import pandas as pd
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 
 from evpipe.components import COMPONENTS
-from evpipe.components.base import ConfigError, check_value, numeric_fields
+from evpipe.components.base import check_value, numeric_fields
+from evpipe.config import CONF_DIR, load_config
 from evpipe.contract import ALIASES
+from evpipe.errors import ConfigError
 from evpipe.problem import Constraint, Problem
-from evpipe.runinfo import run_record
 
 #: config path -> range and unit of every numeric simulation parameter
 PARAMETER_META = {f"{section}.{f.name}": f.metadata for section, cls in COMPONENTS.items()
@@ -41,8 +38,6 @@ def compose_options(options: dict[str, str]) -> dict[str, dict]:
     """The values of options of config groups ({group: option or [option, ...]}) from the config
     tree evpipe ships, as `group=option` overrides would give them. Options without a defaults
     list are read as they are; otherwise the tree is composed (defaults lists followed)."""
-    from evpipe.app import CONF_DIR
-
     wanted = {g: o.strip("[]").split(",") if o.startswith("[") else [o]
               for g, o in options.items()}
     files = {g: [CONF_DIR / g / f"{name.strip()}.yaml" for name in names]
@@ -53,20 +48,16 @@ def compose_options(options: dict[str, str]) -> dict[str, dict]:
         raise ConfigError(f"{missing[0]}: no such option; allowed: {', '.join(allowed)}")
     loaded = {g: [OmegaConf.load(p) for p in paths] for g, paths in files.items()}
     if any("defaults" in part for parts in loaded.values() for part in parts):
-        return _composed(options, CONF_DIR)
+        return _composed(options)
     return {g: OmegaConf.to_container(OmegaConf.merge(*parts), resolve=True)
             for g, parts in loaded.items()}
 
 
-def _composed(options: dict[str, str], conf_dir) -> dict[str, dict]:
+def _composed(options: dict[str, str]) -> dict[str, dict]:
     """`compose_options` by composing the root config with the options as overrides."""
     overrides = [f"{group}={option}" for group, option in options.items()]
     try:
-        if GlobalHydra.instance().is_initialized():  # inside `python -m evpipe`
-            cfg = compose(config_name="config", overrides=overrides)
-        else:
-            with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-                cfg = compose(config_name="config", overrides=overrides)
+        cfg = load_config(overrides)
     except HydraException as exc:
         raise ConfigError(f"{' '.join(overrides)}: {str(exc).splitlines()[0]}") from exc
     return {group: OmegaConf.to_container(cfg[group], resolve=True) for group in options}
@@ -78,43 +69,32 @@ def stored_config(store, run_id: str) -> DictConfig:
 
 
 def study_run(store, ref) -> str:
-    """The study a `study=<run_id|latest>` names; `latest`: the newest optimize run with picks."""
+    """The study a `study=<run_id|latest>` names; `latest`: the newest optimize run."""
     if ref in (None, ""):
         raise ConfigError("study: missing; give study=<run_id> or study=latest (the stored "
                           "optimize run whose picks to analyse)")
-    if str(ref) != "latest":
-        run = store.run(str(ref))
-        if run["mode"] != "optimize":
-            raise ConfigError(f"study={ref}: a {run['mode']} run; give an optimize run")
-        return str(ref)
-    found = store.read_sql(
-        "SELECT r.run_id FROM runs r WHERE r.mode = 'optimize' AND EXISTS "
-        "(SELECT 1 FROM selections s WHERE s.run_id = r.run_id) "
-        "ORDER BY r.started_at DESC, r.run_id DESC LIMIT 1")
-    if found.empty:
-        raise ConfigError("study=latest: no optimize run with picks stored")
-    return str(found["run_id"].iloc[0])
+    run_id = str(ref) if str(ref) != "latest" else store.latest_run(mode="optimize")
+    if run_id is None:
+        raise ConfigError("study=latest: no optimize run stored")
+    mode = store.run(run_id)["mode"]
+    if mode != "optimize":
+        raise ConfigError(f"study={ref}: a {mode} run; give an optimize run")
+    return run_id
 
 
 def load_picks(store, run_id: str, max_rank: int) -> pd.DataFrame:
     """The distinct designs the run's rules picked (rank <= max_rank): design_id, `rules`
     (e.g. 'knee, topsis'), the aliases and every varied parameter of params_json."""
-    rows = store.read_sql(
-        "SELECT s.rule, s.rank, d.design_id, d.ns, d.np, d.emf, d.rg, d.params_json "
-        "FROM selections s JOIN designs d ON d.design_id = s.design_id "
-        "WHERE s.run_id = :r AND s.rank <= :k ORDER BY d.design_id, s.rule, s.rank",
-        {"r": run_id, "k": int(max_rank)})
+    rows = store.selections(run_id, max_rank)
     if rows.empty:
         raise NoPicks(f"study={run_id}: no picks stored (run its decision rules first: "
-                          f"python -m evpipe.report run={run_id})")
+                      f"evpipe-report run={run_id})")
     rows["label"] = [r if k == 1 else f"{r} #{k}" for r, k in zip(rows["rule"], rows["rank"],
                                                                     strict=True)]
     rules = rows.groupby("design_id", sort=True)["label"].agg(", ".join)
-    picks = rows.drop_duplicates("design_id").set_index("design_id")
-    params = pd.DataFrame([json.loads(p or "{}") for p in picks["params_json"]],
-                          index=picks.index)
-    picks = pd.concat([picks[list(ALIASES)], params], axis=1)
-    return picks.assign(rules=rules).reset_index()
+    picks = designs_wide(store, rules.index, metrics=False).set_index("design_id")
+    params = [c for c in picks.columns if "." in c]
+    return picks[[*ALIASES, *params]].assign(rules=rules).reset_index()
 
 
 def analysis_config(source: DictConfig, mode: str, **sections) -> DictConfig:
@@ -125,21 +105,6 @@ def analysis_config(source: DictConfig, mode: str, **sections) -> DictConfig:
     for key, value in sections.items():
         cfg[key] = value
     return cfg
-
-
-@contextmanager
-def recorded_run(store, cfg: DictConfig) -> Iterator[str]:
-    """A run of the store for the body: 'finished', or 'interrupted' / 'failed' when it stops."""
-    run_id = store.start_run(**run_record(cfg))
-    try:
-        yield run_id
-    except KeyboardInterrupt:
-        store.finish_run(run_id, "interrupted")
-        raise
-    except BaseException:
-        store.finish_run(run_id, "failed")
-        raise
-    store.finish_run(run_id, "finished")
 
 
 def judged_constraints(cfg: DictConfig) -> list[Constraint]:
@@ -168,19 +133,17 @@ def latest_run(store, study_id: str, analysis: str) -> str | None:
     return None if links.empty else str(links["run_id"].max())
 
 
-def designs_wide(store, design_ids) -> pd.DataFrame:
+def designs_wide(store, design_ids, metrics: bool = True) -> pd.DataFrame:
     """Stored designs by id, in id order: their designs columns, the varied parameters of
-    params_json, and one `<scenario>.<metric>` column per stored metric."""
-    ids = sorted({int(i) for i in design_ids})
-    designs = store.read_sql(
-        f"SELECT * FROM designs WHERE design_id IN ({', '.join(map(str, ids)) or 'NULL'}) "
-        "ORDER BY design_id")
+    params_json, and (with `metrics`) one `<scenario>.<metric>` column per stored metric."""
+    designs = store.designs(design_ids=design_ids).reset_index(drop=True)
     params = pd.DataFrame([json.loads(p or "{}") for p in designs["params_json"]],
                           index=designs.index)
-    metrics = store.metrics_for(ids)
-    wide = (metrics.assign(key=metrics["scenario"] + "." + metrics["metric"])
-            .pivot(index="design_id", columns="key", values="value"))
-    out = pd.concat([designs, params], axis=1).merge(
-        wide.rename_axis(columns=None).reset_index(), on="design_id", how="left")
+    out = pd.concat([designs, params], axis=1)
+    if metrics:
+        long = store.metrics_for(designs["design_id"])
+        wide = (long.assign(key=long["scenario"] + "." + long["metric"])
+                .pivot(index="design_id", columns="key", values="value"))
+        out = out.merge(wide.rename_axis(columns=None).reset_index(), on="design_id", how="left")
     out["feasible"] = out["feasible"].astype("boolean")
     return out

@@ -33,9 +33,7 @@ def shown_run(store, run_id: str) -> str:
     """The run whose report shows `run_id`: its study for a robustness or verification run."""
     if store.run(run_id)["mode"] not in ANALYSIS_MODES:
         return run_id
-    found = store.read_sql("SELECT DISTINCT source_run_id FROM pick_evaluations WHERE run_id = :r",
-                           {"r": run_id})
-    return str(found["source_run_id"].iloc[0]) if len(found) else run_id
+    return store.analysed_run(run_id) or run_id
 
 
 # study report sections -------------------------------------------------------------------------
@@ -252,8 +250,10 @@ def _morris_points(ax, rows: pd.DataFrame) -> None:
     ax.set(xlabel="mu* (metric's unit)", ylabel="sigma (metric's unit)")
 
 
-def write_sensitivity_report(store, run_id: str, out_root: Path | str = "reports") -> Path:
-    """reports/<experiment>/<run_id>/ of a sensitivity run; returns the path of index.html."""
+def write_sensitivity_report(store, run_id: str, out_root: Path | str = "reports",
+                             out_dir: Path | str | None = None, svg: bool = False) -> Path:
+    """<out_root>/<experiment>/<run_id>/ (or `out_dir`) of a sensitivity run, the figure as PNG
+    (and SVG with `svg`); returns the path of index.html."""
     with store.session():
         run = store.run(run_id)
         cfg = OmegaConf.create(run["config_yaml"])
@@ -270,7 +270,7 @@ def write_sensitivity_report(store, run_id: str, out_root: Path | str = "reports
             query = second_order_sql(run_id)
             tables.append(Table("table-s2", "Second-order indices S2", query,
                                 store.read_sql(query)))
-    out = Path(out_root) / run["experiment"] / run_id
+    out = Path(out_dir) if out_dir else Path(out_root) / run["experiment"] / run_id
     out.mkdir(parents=True, exist_ok=True)
     missing = [m for m in cfg.sensitivity.metrics if m not in set(indices["metric"])]
     blocks = [Heading(1, f"evpipe sensitivity report: {run['experiment']} / {run_id}"),
@@ -282,8 +282,8 @@ def write_sensitivity_report(store, run_id: str, out_root: Path | str = "reports
                      "threshold never reached); see the samples' status") for m in missing],
               Heading(2, "Indices", "indices")]
     if not indices.empty:
-        save(indices_figure(indices[indices["parameter_2"].isna()], method), out, "indices")
-        blocks.append(FigureRef("indices", "Sensitivity indices per metric"))
+        save(indices_figure(indices[indices["parameter_2"].isna()], method), out, "indices", svg)
+        blocks.append(FigureRef("indices", "Sensitivity indices per metric", svg))
     blocks += [*tables[2:], Heading(2, "Run", "run"), *tables[:2],
                Heading(2, "Configuration", "config"),
                Code(OmegaConf.to_yaml(cfg), "yaml", "Full resolved configuration of the run")]

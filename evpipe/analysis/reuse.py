@@ -24,9 +24,9 @@ from omegaconf import DictConfig, OmegaConf
 from tabulate import tabulate
 
 import evpipe
-from evpipe.components.base import ConfigError
+from evpipe.config import CONF_DIR
 from evpipe.contract import ALIASES
-from evpipe.db import StoreError
+from evpipe.errors import ConfigError, StoreError
 
 log = logging.getLogger(__name__)
 
@@ -68,8 +68,6 @@ def resolve_points(points: list[dict], store, cfg: DictConfig) -> list[dict]:
 def export_design(store, design_id: int, name: str | None = None,
                   conf_dir: Path | None = None, force: bool = False) -> Path:
     """Write design `design_id` with its run's config as `<conf_dir>/design/<name>.yaml`."""
-    from evpipe.app import CONF_DIR
-
     point = stored_point(store, design_id)
     name = name or point["label"]
     if not name.isidentifier():

@@ -27,10 +27,13 @@ from omegaconf import DictConfig, OmegaConf
 from tabulate import tabulate
 
 from evpipe.analysis import common
-from evpipe.components.base import ConfigError, check_value
+from evpipe.components.base import check_value
+from evpipe.config import CONF_DIR
 from evpipe.contract import ALIASES
+from evpipe.errors import ConfigError
 from evpipe.evaluate import Evaluator
 from evpipe.problem import Problem, check_keys
+from evpipe.runinfo import recorded_run
 from evpipe.sim.params import canonical
 
 log = logging.getLogger(__name__)
@@ -142,8 +145,6 @@ def _perturbation(i: int, entry) -> Perturbation:
 
 def _group_of(name: str) -> str:
     """The group an extra scenario is an option of: `scenario` (cycles) or `performance`."""
-    from evpipe.app import CONF_DIR
-
     for group in ("scenario", "performance"):
         if (CONF_DIR / group / f"{name}.yaml").exists():
             return group
@@ -216,16 +217,14 @@ def run(cfg: DictConfig, store, study_id: str) -> str:
     table = cases(spec, picks, source)
     link_columns = ["pick_design_id", "case_label", "case_json"]
     X = table.drop(columns=link_columns)
-    with common.recorded_run(store, rob_cfg) as run_id:
-
-        def link(wide: pd.DataFrame) -> None:
-            links = table[link_columns].assign(
-                analysis=ANALYSIS, source_run_id=study_id,
-                design_id=wide["design_id"].astype("int64").to_numpy())
-            store.write_pick_evaluations(run_id, links)
-
+    with recorded_run(store, rob_cfg) as run_id:
         with Evaluator(rob_cfg, store, run_id, variables=list(X.columns)) as evaluator:
-            evaluator(X, after_store=link)
+            batch = evaluator.evaluate(X)
+            with store.session():  # the rows and their links: one open of the database
+                wide = evaluator.write(batch)
+                store.write_pick_evaluations(run_id, table[link_columns].assign(
+                    analysis=ANALYSIS, source_run_id=study_id,
+                    design_id=wide["design_id"].astype("int64").to_numpy()))
     log.info("robustness of %d pick(s) of run %s: %d evaluations in run %s", len(picks),
              study_id, len(X), run_id)
     print(summary_text(store, study_id, run_id, rob_cfg))

@@ -32,9 +32,11 @@ from SALib.sample import sobol as sobol_sample
 from tabulate import tabulate
 
 from evpipe.analysis import common
-from evpipe.components.base import ConfigError, check_value
+from evpipe.components.base import check_value
+from evpipe.errors import ConfigError
 from evpipe.evaluate import Evaluator
 from evpipe.problem import Problem, check_keys
+from evpipe.runinfo import recorded_run
 from evpipe.sim.params import canonical
 
 log = logging.getLogger(__name__)
@@ -221,7 +223,7 @@ def run(cfg: DictConfig, store) -> str:
     X, designs = spec.sample()
     log.info("sensitivity (%s): %d parameters, %d evaluations", spec.method,
              len(spec.parameters), len(designs))
-    with common.recorded_run(store, cfg) as run_id:
+    with recorded_run(store, cfg) as run_id:
         wides = []
         with Evaluator(cfg, store, run_id, problem=spec.problem(cfg),
                        variables=list(designs.columns)) as evaluator:

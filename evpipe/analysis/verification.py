@@ -21,9 +21,10 @@ from omegaconf import DictConfig, OmegaConf
 from tabulate import tabulate
 
 from evpipe.analysis import common
-from evpipe.components.base import ConfigError
 from evpipe.contract import ALIASES
+from evpipe.errors import ConfigError
 from evpipe.evaluate import Evaluator
+from evpipe.runinfo import recorded_run
 
 log = logging.getLogger(__name__)
 
@@ -73,17 +74,16 @@ def run(cfg: DictConfig, store, study_id: str) -> str:
     picks = common.load_picks(store, study_id, spec.max_rank)
     X = picks.drop(columns=["design_id", "rules"])
     case = json.dumps({"motor": {k: motor[k] for k in spec.circuit}}, sort_keys=True)
-    with common.recorded_run(store, ver_cfg) as run_id:
-
-        def link(wide: pd.DataFrame) -> None:
-            store.write_pick_evaluations(run_id, pd.DataFrame({
-                "analysis": ANALYSIS, "source_run_id": study_id,
-                "pick_design_id": picks["design_id"].to_numpy(),
-                "design_id": wide["design_id"].astype("int64").to_numpy(),
-                "case_label": f"motor={spec.motor}", "case_json": case}))
-
+    with recorded_run(store, ver_cfg) as run_id:
         with Evaluator(ver_cfg, store, run_id, variables=list(X.columns)) as evaluator:
-            evaluator(X, after_store=link)
+            batch = evaluator.evaluate(X)
+            with store.session():  # the rows and their links: one open of the database
+                wide = evaluator.write(batch)
+                store.write_pick_evaluations(run_id, pd.DataFrame({
+                    "analysis": ANALYSIS, "source_run_id": study_id,
+                    "pick_design_id": picks["design_id"].to_numpy(),
+                    "design_id": wide["design_id"].astype("int64").to_numpy(),
+                    "case_label": f"motor={spec.motor}", "case_json": case}))
     log.info("verified %d pick(s) of run %s with motor=%s in run %s", len(picks), study_id,
              spec.motor, run_id)
     print(summary_text(store, study_id, run_id, ver_cfg))

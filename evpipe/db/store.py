@@ -602,6 +602,23 @@ class Store:
             self._require_run(conn, run_id)
             _bulk_insert(conn, s.pick_evaluations, frame)
 
+    def selections(self, run_id: str, max_rank: int | None = None) -> pd.DataFrame:
+        """The run's stored picks (rule, rank, design_id), by design_id, rule and rank."""
+        t = s.selections
+        query = (sa.select(t.c.rule, t.c.rank, t.c.design_id).where(t.c.run_id == run_id)
+                 .order_by(t.c.design_id, t.c.rule, t.c.rank))
+        if max_rank is not None:
+            query = query.where(t.c.rank <= int(max_rank))
+        with self.db.begin() as conn:
+            return _frame(conn.execute(query), {"design_id": "int64", "rank": "int64"})
+
+    def analysed_run(self, run_id: str) -> str | None:
+        """The study whose picks an analysis run re-evaluated (None for any other run)."""
+        t = s.pick_evaluations
+        query = sa.select(t.c.source_run_id).where(t.c.run_id == run_id).limit(1)
+        with self.db.begin() as conn:
+            return conn.execute(query).scalar()
+
     def pick_evaluations(self, source_run_id: str, analysis: str | None = None) -> pd.DataFrame:
         """The evaluations linked to the picks of a study (newest analysis run last)."""
         t = s.pick_evaluations

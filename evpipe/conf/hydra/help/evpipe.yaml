@@ -14,10 +14,15 @@ header: |
     optimize   run the study of `problem` with `optimizer` (+experiment=nedc_pareto)
     calibrate  fit unspecified parameters to targets (+experiment=paper_calibration)
     reproduce  compare with the paper, number by number (+experiment=paper_reproduction)
+    robustness re-evaluate the picks of study=<run_id|latest> under robustness=<option>
+    verify     re-simulate the picks of study=<run_id|latest> with verification=abc
+    sensitivity Sobol'/Morris indices of sensitivity=<option> (+experiment=paper_sensitivity)
 
   Commands:
     evpipe-query "SELECT ..."     read-only SQL over every stored design (--format csv|json|markdown)
-    evpipe-report run=latest      write a run's report (out=DIR, db=URL, sweep=latest)
+    evpipe-report run=latest      write a run's report (out=DIR, db=URL, sweep=latest,
+                                  compare=RUN,RUN)
+    evpipe-export design_id=N     write stored design N as the option design=design_N
     evpipe-vehicles list          real cars shipped or imported from FASTSim 3 (import FILE|NAME)
 
 footer: |
