@@ -25,6 +25,11 @@ nav:
   - Real vehicles: real_vehicles.md
   - Optimisation: optimisation.md
   - Decision rules and reports: reports.md
+  - Robustness of the picks: robustness.md
+  - Verification by the three-phase model: verification.md
+  - Design of experiments and sensitivity: sensitivity.md
+  - Reusing designs and comparing studies: reuse.md
+  - A fair variant of the paper's problem: fair-problem.md
   - Results database: database.md
   - Calibration: calibration.md
   - Python API: python-api.md
