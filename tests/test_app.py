@@ -24,7 +24,8 @@ from evpipe.registry import Registry
 from tests.conftest import ROOT, compose_cfg
 
 EXPERIMENTS = {"simulate": "paper_default", "optimize": "nedc_pareto",
-               "calibrate": "paper_calibration", "reproduce": "paper_reproduction"}
+               "calibrate": "paper_calibration", "reproduce": "paper_reproduction",
+               "sensitivity": "paper_sensitivity"}
 
 
 def test_every_user_facing_error_derives_from_the_base():
@@ -63,7 +64,7 @@ def test_a_lazy_entry_is_imported_on_first_lookup():
 
 
 @pytest.mark.parametrize("registry, names", [
-    (ALGORITHMS, {"nsga2", "nsga3", "ctaea", "random", "grid"}),
+    (ALGORITHMS, {"nsga2", "nsga3", "ctaea", "random", "grid", "lhs", "sobol"}),
     (KINDS, {"extreme", "knee", "weighted_sum", "topsis", "lexicographic"}),
     (BACKENDS, {"serial", "dask"}),
     (app.RUNNERS, set(MODES)),
@@ -134,7 +135,8 @@ def test_bad_input_on_the_command_line_is_one_line_and_exit_2(tmp_path):
         text=True, timeout=300)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["evpipe: error: optimizer.kind: unknown 'moead'; "
-                                                "allowed: nsga2, nsga3, ctaea, random, grid"]
+                                                "allowed: nsga2, nsga3, ctaea, random, grid, lhs, "
+                                                "sobol"]
 
 
 def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):

@@ -216,8 +216,8 @@ def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm,
     return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)
 
 
-@ALGORITHMS.register("lhs")
 @ALGORITHMS.register("sobol")
+@ALGORITHMS.register("lhs")
 def _space_filling(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     """A Latin hypercube or Sobol' design of experiments (evpipe.optimize.qmc)."""
     points = qmc.points(opt, problem, count_setting(opt, "n_samples", 2))
