@@ -1,7 +1,7 @@
-"""`python -m evpipe.export design_id=<N> [name=<option>] [db=<url or path>] [conf=<config dir>]
+"""`evpipe-export design_id=<N> [name=<option>] [db=<url or path>] [conf=<config dir>]
 [force=true]`: write stored design N, with every simulation parameter of its run's config, as the
 config option `<conf>/design/<name>.yaml` (default name design_N, default conf the config tree
-evpipe ships). `python -m evpipe design=<name>` then reproduces its stored metrics.
+evpipe ships). `evpipe design=<name>` then reproduces its stored metrics.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from evpipe.analysis.reuse import export_design
 from evpipe.components.base import ConfigError
 from evpipe.db import DEFAULT_URL, Store, StoreError
 
-USAGE = ("python -m evpipe.export design_id=<N> [name=<option>] [db=<url or path>] "
+USAGE = ("evpipe-export design_id=<N> [name=<option>] [db=<url or path>] "
          "[conf=<config dir>] [force=true]")
 ALLOWED = {"design_id": None, "name": None, "db": DEFAULT_URL, "conf": None, "force": "false"}
 
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(path)
-    print(f"use it: python -m evpipe design={path.stem}")
+    print(f"use it: evpipe design={path.stem}")
     return 0
 
 

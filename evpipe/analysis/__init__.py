@@ -19,7 +19,7 @@ from evpipe.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
-#: modes of `python -m evpipe` this package runs
+#: modes of `evpipe` this package runs
 MODES = ("robustness", "verify", "sensitivity")
 
 

@@ -7,7 +7,7 @@ override them (`{design_id: 794, rg: 6.5}`). The model is the current config's.
 `export_design(store, 794)` writes `conf/design/design_794.yaml`: a `# @package _global_` option
 holding the design as its only point plus every simulation section of its run's config (vehicle,
 cell, battery, inverter, motor, transmission, controller, scenario, performance, sim) and the
-run's problem, each replacing the group's option as a whole. `python -m evpipe design=design_794`
+run's problem, each replacing the group's option as a whole. `evpipe design=design_794`
 then simulates exactly what the run simulated and reproduces its stored metrics; before writing,
 the export checks that the file's model_hash equals the stored design's.
 """
@@ -108,8 +108,8 @@ def _header(row: dict, metrics, source: DictConfig, name: str) -> str:
     table = tabulate(metrics[["scenario", "metric", "value"]], headers="keys", showindex=False,
                      floatfmt=".6g")
     text = (f"Design {design_id} of run {run_id} (experiment {source.get('name')}), exported by "
-            f"`python -m evpipe.export design_id={design_id}`: generated, do not edit. "
-            f"`python -m evpipe design={name} db.cache=false` simulates it again and reproduces "
+            f"`evpipe-export design_id={design_id}`: generated, do not edit. "
+            f"`evpipe design={name} db.cache=false` simulates it again and reproduces "
             f"its stored metrics (model_hash {row['model_hash']}).")
     lines = ["@package _global_", *textwrap.wrap(text, 96), "Stored metrics:",
              *table.splitlines()]
