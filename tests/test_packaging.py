@@ -76,7 +76,8 @@ def test_wheel_ships_config_data_and_commands(site):
                 if p.suffix in (".yaml", ".csv")}
     assert checkout <= names, sorted(checkout - names)
     scripts = {p.name for p in (site / "bin").iterdir()}
-    assert {"evpipe", "evpipe-query", "evpipe-report", "evpipe-vehicles"} <= scripts
+    assert {"evpipe", "evpipe-query", "evpipe-report", "evpipe-vehicles",
+            "evpipe-export"} <= scripts
 
 
 def test_wheel_simulates_two_designs_from_outside_the_checkout(site, tmp_path):
@@ -114,9 +115,9 @@ def test_help_says_what_evpipe_is_and_lists_modes_groups_commands(site, tmp_path
     assert out.returncode == 0, out.stderr
     text = out.stdout
     assert text.startswith("evpipe: preliminary design of electric vehicles")
-    for word in ("simulate", "optimize", "calibrate", "reproduce", "evpipe-query",
-                 "evpipe-report", "evpipe-vehicles", "motor: ", "pmsm_foc", "experiment: ",
-                 "nedc_pareto"):
+    for word in ("simulate", "optimize", "calibrate", "reproduce", "robustness", "verify",
+                 "sensitivity", "evpipe-query", "evpipe-report", "evpipe-vehicles",
+                 "evpipe-export", "motor: ", "pmsm_foc", "experiment: ", "nedc_pareto"):
         assert word in text, word
 
 
