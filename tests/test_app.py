@@ -155,3 +155,15 @@ def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):
     pd.testing.assert_frame_equal(metrics.sort_values(key).reset_index(drop=True),
                                   store.metrics(run_id).sort_values(key).reset_index(drop=True),
                                   check_dtype=False)
+
+
+def test_ctrl_c_inside_compiled_code_is_held_until_the_chunk_ends():
+    from evpipe.backends import deferred_interrupt
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append("the block ran to its end")
+    assert done and signal.getsignal(signal.SIGINT) is signal.default_int_handler
