@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # What the test suite exercises: the scale-out extras and the docs too, so CI runs their tests.
 EXTRAS := dev,dask,postgres,joblib,slurm,peers,docs
 
-.PHONY: install run test bench lint docs clean
+.PHONY: install run test test-fast bench lint docs clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -22,6 +22,9 @@ run: install
 
 test: install
 	$(BIN)/python -m pytest -q
+
+test-fast: install  # the development tier: everything but the tests marked slow
+	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: install
 	$(BIN)/python benchmarks/run_all.py

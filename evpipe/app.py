@@ -23,6 +23,7 @@ from evpipe.errors import EvpipeError
 from evpipe.evaluate import Evaluator
 from evpipe.outputs import write_outputs, write_stored_outputs
 from evpipe.problem import Problem, design_points
+from evpipe.progress import steps_line
 from evpipe.registry import Registry
 from evpipe.runinfo import output_dir, recorded_run
 
@@ -64,11 +65,23 @@ def run_optimize(cfg: DictConfig, store, out_dir: Path | None) -> str:
     if out_dir is not None:
         write_stored_outputs(store, run_id, out_dir)
     if cfg.report:
-        from evpipe import report
-
-        report.select_and_trace(cfg, store, run_id)
-        print(f"report: {report.write_report(store, run_id)}")
+        print(f"report: {write_report(cfg, store, run_id)}")
     return run_id
+
+
+def write_report(cfg: DictConfig, store, run_id: str) -> Path:
+    """Apply the decision rules, trace the picks and write the run's report, on one progress
+    line; the path of index.html."""
+    from evpipe import report
+
+    with steps_line("report", 2) as line:
+        line.set_postfix_str("decision rules and traces of the picks")
+        report.select_and_trace(cfg, store, run_id)
+        line.update()
+        line.set_postfix_str("tables and figures")
+        index = report.write_report(store, run_id)
+        line.update()
+    return index
 
 
 #: mode -> runner(cfg, store, out_dir) -> run_id; a mode's module is imported when it runs

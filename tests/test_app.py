@@ -126,6 +126,7 @@ def test_ctrl_c_on_the_command_line_exits_130_with_the_stored_status(tmp_path):
     assert err.strip().endswith("evpipe: interrupted")
 
 
+@pytest.mark.slow
 def test_bad_input_on_the_command_line_is_one_line_and_exit_2(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "evpipe", "optimizer.kind=moead", "mode=optimize",

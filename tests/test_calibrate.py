@@ -53,6 +53,7 @@ def recovered(tmp_path_factory):
     return cfg, store, run_id, tmp_path
 
 
+@pytest.mark.slow
 def test_recovers_the_parameters(recovered):
     cfg, store, run_id, _ = recovered
     final = store.read_sql(
@@ -66,6 +67,7 @@ def test_recovers_the_parameters(recovered):
         assert params[path] == pytest.approx(true, rel=0.01), path
 
 
+@pytest.mark.slow
 def test_run_is_stored_like_any_other(recovered):
     _, store, run_id, tmp_path = recovered
     run = store.run(run_id)
@@ -76,6 +78,7 @@ def test_run_is_stored_like_any_other(recovered):
     assert residuals.within.all() and (residuals.residual.abs() < 0.05).all()
 
 
+@pytest.mark.slow
 def test_written_options_compose_and_carry_the_fit(recovered):
     _, _, _, tmp_path = recovered
     motor = OmegaConf.load(tmp_path / "motor" / "paper_calibrated.yaml")

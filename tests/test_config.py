@@ -90,6 +90,7 @@ def _cli(*args):
                           text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_bad_value_is_one_line_and_exit_2():
     proc = _cli("+experiment=paper_default", "battery.n_series=0")
     assert proc.returncode == 2
@@ -97,6 +98,7 @@ def test_cli_bad_value_is_one_line_and_exit_2():
     assert lines == ["evpipe: error: battery.n_series=0: must be an integer in [1, 100]"]
 
 
+@pytest.mark.slow
 def test_cli_unknown_option_lists_the_options():
     proc = _cli("motor=dc_brushed")
     assert proc.returncode != 0

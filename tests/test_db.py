@@ -310,6 +310,7 @@ def test_generations_pareto_selections_and_traces_round_trip(store):
 
 
 # concurrency and faults -----------------------------------------------------------------------
+@pytest.mark.slow
 def test_four_parallel_writers_lose_no_rows_and_readers_see_whole_batches(path):
     url = f"duckdb:///{path}"
     n_batches, size = 6, 8

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -26,12 +27,12 @@ from evpipe.optimize.algorithms import EVProblem, IntegerRepair, make_algorithm
 from evpipe.optimize.study import (
     StudyState,
     load_checkpoint,
-    quiet,
     run_generations,
     save_checkpoint,
     update_archive,
 )
 from evpipe.problem import INVALID_CV, Objective, Problem, Variable
+from evpipe.progress import quiet
 from evpipe.runinfo import run_record
 from tests.conftest import CONF, compose_cfg
 
@@ -147,6 +148,7 @@ def test_cache_index_matches_other_varied_parameters(tmp_path, simulated):
     assert later(X)["cached"].tolist() == [True, False] and simulated["rows"] == 2
 
 
+@pytest.mark.slow
 def test_study_holds_no_lock_while_simulating(tmp_path, monkeypatch):
     cfg = _cfg(tmp_path, *SMALL)
     env = dict(os.environ, PYTHONPATH=str(HERE))
@@ -536,3 +538,18 @@ def test_evproblem_runs_under_pymoos_minimize_as_documented():
     assert len(last) == 20 and {"max_speed.soc_end", "acceleration.v10_kmh"} <= set(last.columns)
     np.testing.assert_allclose(last["battery_mass_kg"], last.ns * last.np * cfg.cell.mass_kg)
     assert "design_id" not in last.columns and not last["cached"].any()
+
+
+def test_a_study_shows_one_progress_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("evpipe.progress.quiet", lambda: False)  # as on a terminal
+    cfg = _cfg(tmp_path, "optimizer.pop_size=6", "optimizer.n_gen=3")
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    err = capsys.readouterr().err
+    final = err.replace("\r", "\n").strip().splitlines()[-1]
+    found = re.fullmatch(rf"{run_id} 3/3 gen \[.*\], evals (\d+) \(\d+/s\), feasible (\d+), "
+                         r"hv (-|[\d.e+-]+)", final.strip())
+    assert found, final
+    designs = store.designs(run_id)
+    assert int(found[1]) == len(designs) and int(found[2]) == int(designs["feasible"].sum())
+    assert err.count(f"{run_id} 0/3 gen") <= 1  # one line, redrawn in place

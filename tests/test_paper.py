@@ -244,6 +244,7 @@ def report(tmp_path_factory):
     return store, run_id, tmp / run_id
 
 
+@pytest.mark.slow
 def test_report_is_written(report):
     _, _, out = report
     assert sorted(p.name for p in out.glob("fig*.png")) == [f"fig{n}.png" for n in range(14, 22)]
@@ -252,6 +253,7 @@ def test_report_is_written(report):
     assert "![Fig. 15" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_verdicts_follow_the_printed_numbers(report):
     table = pd.read_csv(report[2] / "verdicts.csv", keep_default_na=False)
     plain = table[table.tolerance.str.startswith("+- ") & ~table.tolerance.str.contains("end")]
@@ -262,6 +264,7 @@ def test_verdicts_follow_the_printed_numbers(report):
             assert (row.verdict == "pass") == (diff <= tol), row
 
 
+@pytest.mark.slow
 def test_inconsistent_numbers_carry_evpipe_evidence(report):
     table = pd.read_csv(report[2] / "verdicts.csv", keep_default_na=False).set_index("quantity")
     soc = table.loc["NEDC SoC drop, default"]
@@ -270,6 +273,7 @@ def test_inconsistent_numbers_carry_evpipe_evidence(report):
     assert (missed.reason.str.len() > 0).all()
 
 
+@pytest.mark.slow
 def test_runs_are_stored(report):
     store, run_id, _ = report
     assert store.run(run_id)["mode"] == "simulate"

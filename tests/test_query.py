@@ -138,6 +138,7 @@ def test_busy_database_waits_a_bounded_time_then_says_so(db, capsys):
     assert rc == 2 and "busy" in err and "lock_timeout_s" in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_cli_subprocess_queries_succeed_while_a_study_writes(tmp_path):
     path = tmp_path / "live.duckdb"
     env = dict(os.environ, PYTHONPATH=str(HERE))

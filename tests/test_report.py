@@ -139,6 +139,7 @@ def _figure_bytes(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix in (".png", ".svg")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("helper", ["one core", "helper fails"])
 def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkeypatch, helper):
     store, _, run_id, _, index = study
@@ -155,6 +156,7 @@ def tables(md: str) -> list[str]:
     return [line for line in md.splitlines() if line.startswith("|") or "SELECT" in line]
 
 
+@pytest.mark.slow
 def test_report_content_and_regeneration(study, tmp_path):
     store, cfg, run_id, picks, index = study
     md = (index.parent / "report.md").read_text()
@@ -181,6 +183,7 @@ def test_table_sql_reproduces_the_tables(study):
     assert (frame.filter(like="margin ") >= 0).all().all()  # picks come from the feasible front
 
 
+@pytest.mark.slow
 def test_cli_latest_without_pareto_or_feasible_designs(tmp_path, capsys):
     db = tmp_path / "cli.duckdb"
     cfg = compose_cfg("nofeasible")

@@ -17,16 +17,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import compose_cfg, needs_extra, postgres_schema
 
 from evpipe import optimize
 from evpipe.backends import make_backend, serial_backend
-from evpipe.components.base import ConfigError
 from evpipe.db import Store
 from evpipe.distributed import DaskBackend
+from evpipe.errors import ConfigError
 from evpipe.evaluate import Evaluator
 from evpipe.report import write_report
 from evpipe.report.__main__ import main as report_main
+from tests.conftest import compose_cfg, needs_extra, postgres_schema
+
+pytestmark = pytest.mark.slow  # every test here starts processes or a cluster
 
 TINY = ["+experiment=nedc_pareto", "optimizer.pop_size=8", "optimizer.n_gen=2"]
 # bounds around the paper's Pareto set, so that even tiny studies find feasible designs
@@ -267,6 +269,7 @@ def pg_url():
         yield url
 
 
+@pytest.mark.postgres
 def test_postgres_study_cache_and_report(pg_url, tmp_path):
     cfg = compose_cfg(*TINY, NARROW, f'db.url="{pg_url}"', f"optimizer.checkpoint_dir={tmp_path}")
     with Store.from_config(cfg.db) as store:
@@ -287,6 +290,7 @@ def test_postgres_study_cache_and_report(pg_url, tmp_path):
 
 
 @needs_joblib
+@pytest.mark.postgres
 def test_postgres_four_parallel_jobs_lose_no_row(pg_url, tmp_path):
     multirun(tmp_path, *TINY, "scenario=nedc,wltc3b", "seed=3,4", f'db.url="{pg_url}"',
              "report=false", "hydra/launcher=joblib", "hydra.launcher.n_jobs=4")

@@ -15,10 +15,7 @@ from __future__ import annotations
 import logging
 import os
 import pickle
-import sys
-import time
 from collections.abc import Callable
-from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,11 +26,10 @@ from pymoo.core.algorithm import Algorithm
 from pymoo.core.callback import Callback
 from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
-from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
+from evpipe.progress import study_line
 
 log = logging.getLogger(__name__)
 
@@ -121,11 +117,6 @@ def fix_normalisation(state: StudyState, wide: pd.DataFrame, problem: Problem) -
     log.info("hypervolume normalisation (minimisation form): %s", bounds)
 
 
-def quiet() -> bool:
-    """No progress bar when stdout is not a terminal or in CI."""
-    return not sys.stdout.isatty() or bool(os.environ.get("CI"))
-
-
 class StudyRecorder(Callback):
     """pymoo callback of a study: after each generation, store its batch and its statistics
     (one database session), then account it in the study state (archive, hypervolume).
@@ -167,30 +158,6 @@ def _account(state: StudyState, problem: Problem, generation: int, wide: pd.Data
     return state.hypervolume[-1]
 
 
-class Progress:
-    """One progress line for a study: generation, evaluations, evaluations/s, feasible so far
-    and hypervolume. Log lines print above it (tqdm's logging redirect)."""
-
-    FORMAT = "{desc} {n_fmt}/{total_fmt} gen [{elapsed}<{remaining}]{postfix}"
-
-    def __init__(self, state: StudyState, run_id: str):
-        self.state, self.start_evals, self.start_s = state, state.n_evals, time.perf_counter()
-        self.bar = tqdm(total=state.n_gen, initial=state.generation, desc=run_id,
-                        bar_format=self.FORMAT, disable=quiet())
-
-    def update(self) -> None:
-        """Show the state after a generation."""
-        state, hv = self.state, self.state.hypervolume[-1]
-        rate = (state.n_evals - self.start_evals) / max(time.perf_counter() - self.start_s, 1e-9)
-        self.bar.set_postfix_str(f"evals {state.n_evals} ({rate:.0f}/s), feasible "
-                                 f"{state.n_feasible}, hv {'-' if hv is None else f'{hv:.4g}'}",
-                                 refresh=False)
-        self.bar.update(1)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
 def run_generations(
     state: StudyState,
     problem: Problem,
@@ -213,8 +180,7 @@ def run_generations(
                                        stored_generations[1])
     if state.generation == 0:
         save_checkpoint(state, checkpoint)  # a stop in the first generations can be resumed
-    progress = Progress(state, run_id)
-    with logging_redirect_tqdm(), closing(progress):
+    with study_line(state, run_id) as progress:
         while algorithm.has_next():
             pop = algorithm.ask()
             if pop is None:
