@@ -5,6 +5,7 @@ import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 from pathlib import Path
 
+import matplotlib.image
 import numpy as np
 import pandas as pd
 import pytest
@@ -19,7 +20,6 @@ from evpipe.report.labels import fmt, label, unit
 from evpipe.runinfo import run_record
 
 CONF = Path(__file__).resolve().parents[1] / "evpipe" / "conf"
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MASS = "vehicle.mass_kg"
 
 
@@ -130,9 +130,12 @@ def test_report_files_html_links_and_figures(study):
     assert {"front_matrix", "fronts_2d", "parallel", "convergence"} <= names
     assert picks["design_id"].notna().any() and "traces" in names  # every pick, one figure
     for png in out.glob("*.png"):
-        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
-        svg = png.with_suffix(".svg")
-        assert ET.parse(svg).getroot().tag.endswith("svg")
+        drawn = matplotlib.image.imread(png)[..., :3].reshape(-1, 3)
+        assert len(np.unique(drawn, axis=0)) > 16, png  # a drawn figure, not a blank canvas
+        assert ET.parse(png.with_suffix(".svg")).getroot().tag.endswith("svg")
+    ok = int((store.designs(run_id)["status"] == "ok").sum())
+    markers = (out / "front_matrix.svg").read_text().count("<use ")
+    assert markers >= ok  # every design that simulated is a point of the front matrix
 
 
 def _figure_bytes(out: Path) -> dict[str, bytes]:
