@@ -28,7 +28,6 @@ from evpipe.registry import Registry
 from evpipe.runinfo import output_dir, recorded_run
 
 
-
 def summary_table(wide: pd.DataFrame, labels: list[str]) -> str:
     """Metrics as rows, designs as columns: readable in a terminal."""
     metric_cols = [c for c in wide.columns if "." in c]
