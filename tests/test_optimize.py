@@ -34,7 +34,7 @@ from evpipe.optimize.study import (
 from evpipe.problem import INVALID_CV, Objective, Problem, Variable
 from evpipe.progress import quiet
 from evpipe.runinfo import run_record
-from tests.conftest import CONF, compose_cfg
+from tests.conftest import CONF, compose_cfg, docs_page
 
 SMALL = ("optimizer.pop_size=12", "optimizer.n_gen=5")
 HERE = Path(__file__).parent
@@ -519,16 +519,13 @@ def test_grid_evaluates_the_full_factorial(tmp_path):
 # --- pymoo's own minimize ----------------------------------------------------------------------
 
 
-def test_evproblem_runs_under_pymoos_minimize_as_documented():
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.optimize import minimize
-
-    from evpipe.optimize import EVProblem
-
-    cfg = compose_cfg("+experiment=nedc_pareto")
-    problem = EVProblem.from_cfg(cfg)  # each population is simulated in memory, nothing stored
-    res = minimize(problem, NSGA2(pop_size=20, repair=problem.repair), ("n_gen", 10), seed=1)
-    last = problem.last.wide  # the last population: variables, feasibility and every metric
+def test_evproblem_runs_under_pymoos_minimize_as_documented(capsys):
+    page = docs_page("optimisation")
+    section = page[page.index("### EVProblem under pymoo's own `minimize`"):]
+    scope: dict = {}
+    exec(re.search(r"```python\n(.*?)```", section, re.S)[1], scope)  # the example as written
+    cfg, problem, res = scope["cfg"], scope["problem"], scope["res"]
+    last = problem.last.wide
 
     assert res.X.shape[1] == 4 and np.array_equal(res.X[:, :2], np.rint(res.X[:, :2]))
     battery_kg = res.X[:, 0] * res.X[:, 1] * cfg.cell.mass_kg  # objective 1: battery mass

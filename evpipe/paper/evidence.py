@@ -205,42 +205,50 @@ def mass_floor_evidence(pairs: pd.DataFrame, front: pd.DataFrame, problem: Probl
             f"packs' best V10 is {h.light_v10:.1f} km/h while the optimum keeps V10 {h.v10:.2f}, "
             f"Vmax {h.vmax:.1f}, peak {h.peak_kw:.1f} kW, end SoC {h.soc_end:.3f}; evpipe's "
             f"calibration does not use that value{note}"))
-    row0 = pairs[pairs.imax == current_a]
-    ex0 = row0[excluded.loc[row0.index]]
-    if len(ex0):
-        e = ex0.loc[ex0.cmax.idxmax()]
-        part1 = (f"scanning Cmax at {current_a:g} A per cell, they fall below {c1[0]:g} km/h only "
-                 f"for Cmax <= {e.cmax:g} N.m, where the optimum's V10 is {e.v10:.1f} km/h")
-    else:
-        part1 = (f"scanning Cmax at {current_a:g} A per cell, no Cmax in {CMAX_GRID[0]:g}-"
-                 f"{CMAX_GRID[-1]:g} N.m puts them below {c1[0]:g} km/h")
-    k0 = row0[keeps_v10.loc[row0.index]]
-    if len(k0):
-        w = k0.loc[k0.light_v10.idxmin()]
-        part1 += (f"; where the optimum keeps {o.v10_kmh[0]:g} +- {o.v10_kmh[1]:g} (Cmax "
-                  f"{k0.cmax.min():g}-{k0.cmax.max():g} N.m) a light pack reaches "
-                  f"{k0.light_v10.min():.1f}-{k0.light_v10.max():.1f} km/h ({w.light_pack})")
+    part1 = _at_current(pairs, excluded, keeps_v10, current_a, c1, o)
     witnessed = pairs["light_feasible"] > 0
     kv = pairs[keeps_v10]
-    scan = (f"scanning Cmax {CMAX_GRID[0]:g}-{CMAX_GRID[-1]:g} N.m with the per-cell limit "
-            f"{IMAX_GRID[0]:g}-{IMAX_GRID[-1]:g} A")
+    scanned = (f"scanning Cmax {CMAX_GRID[0]:g}-{CMAX_GRID[-1]:g} N.m with the per-cell limit "
+               f"{IMAX_GRID[0]:g}-{IMAX_GRID[-1]:g} A")
     if not keeps_all.any():
-        return Evidence(False, f"{text}; {part1}; {scan}, no pair keeps the optimum's V10, "
+        return Evidence(False, f"{text}; {part1}; {scanned}, no pair keeps the optimum's V10, "
                                f"Vmax, peak power and end SoC together: the scan decides nothing"
                                f"{note}")
     open_ = pairs[keeps_all & ~witnessed]
     if len(open_):
         u = open_.iloc[0]
         return Evidence(False, (
-            f"{text}; {part1}; {scan}, at Cmax = {u.cmax:g} N.m with {u.imax:g} A per cell the "
+            f"{text}; {part1}; {scanned}, at Cmax = {u.cmax:g} N.m with {u.imax:g} A per cell the "
             f"optimum keeps its numbers but no light design on the grid is inside every "
             f"constraint (best V10 {u.light_v10:.1f} km/h) and none is shown infeasible "
             f"either: undecided{note}"))
-    part2 = (f"{scan}, {int((witnessed & keeps_v10).sum())} of the {len(kv)} pairs that keep the "
-             f"optimum's V10 (all {int(keeps_all.sum())} that also keep its Vmax, peak power and "
-             f"end SoC) leave a light design inside every constraint, the light packs' best V10 "
-             f"there being {kv.light_v10.min():.1f}-{kv.light_v10.max():.1f} km/h")
+    part2 = (f"{scanned}, {int((witnessed & keeps_v10).sum())} of the {len(kv)} pairs that "
+             f"keep the optimum's V10 (all {int(keeps_all.sum())} that also keep its Vmax, peak "
+             f"power and end SoC) leave a light design inside every constraint, the light packs' "
+             f"best V10 there being {kv.light_v10.min():.1f}-{kv.light_v10.max():.1f} km/h")
     return Evidence(True, f"{text}; {part1}; {part2}: no value reproduces the floor{note}")
+
+
+def _at_current(pairs: pd.DataFrame, excluded: pd.Series, keeps_v10: pd.Series,
+                current_a: float, c1, optimum) -> str:
+    """What the Cmax scan at the config's per-cell current limit shows about the light packs."""
+    row0 = pairs[pairs.imax == current_a]
+    ex0 = row0[excluded.loc[row0.index]]
+    if len(ex0):
+        e = ex0.loc[ex0.cmax.idxmax()]
+        text = (f"scanning Cmax at {current_a:g} A per cell, they fall below {c1[0]:g} km/h only "
+                f"for Cmax <= {e.cmax:g} N.m, where the optimum's V10 is {e.v10:.1f} km/h")
+    else:
+        text = (f"scanning Cmax at {current_a:g} A per cell, no Cmax in {CMAX_GRID[0]:g}-"
+                f"{CMAX_GRID[-1]:g} N.m puts them below {c1[0]:g} km/h")
+    k0 = row0[keeps_v10.loc[row0.index]]
+    if len(k0):
+        w = k0.loc[k0.light_v10.idxmin()]
+        v10, tol = optimum.v10_kmh
+        text += (f"; where the optimum keeps {v10:g} +- {tol:g} (Cmax "
+                 f"{k0.cmax.min():g}-{k0.cmax.max():g} N.m) a light pack reaches "
+                 f"{k0.light_v10.min():.1f}-{k0.light_v10.max():.1f} km/h ({w.light_pack})")
+    return text
 
 
 def soc_floor_evidence(front: pd.DataFrame, paper: PaperFacts, mass_floor: Evidence) -> Evidence:
