@@ -33,6 +33,6 @@ ALIASES = {
 INTEGER_ALIASES = ("ns", "np")
 #: per-design quantities (no scenario prefix)
 PER_DESIGN = ("battery_mass_kg", *ALIASES)
-#: run modes the command line dispatches (the database records all but `reproduce`, which
-#: stores its designs as a simulate run and its study as an optimize run)
+#: run modes (`evpipe.app.RUNNERS` holds the runner of each); the database records all but
+#: `reproduce`, which stores its designs as a simulate run and its study as an optimize run
 MODES = ("simulate", "optimize", "calibrate", "reproduce")
