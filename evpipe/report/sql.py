@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from evpipe.contract import ALIASES
 from evpipe.report.labels import unit
 
-DESIGN_COLUMNS = ("ns", "np", "emf", "rg", "battery_mass_kg", "constraint_violation")
+DESIGN_COLUMNS = (*ALIASES, "battery_mass_kg", "constraint_violation")
 DOUBLE = "DOUBLE PRECISION"
 
 
