@@ -266,8 +266,8 @@ def main(cfg: DictConfig, store, out_dir: Path | str | None = None) -> str:
     cal = Calibration.from_cfg(cfg)
     with recorded_run(store, cfg) as run_id:
         variables = [*ALIASES, *(p.path for p in cal.parameters)]
-        evaluator = Evaluator(cfg, store, run_id, variables=variables)
-        fitted = fit(cal, lambda designs, k: evaluator(designs, generation=k))
+        with Evaluator(cfg, store, run_id, variables=variables) as evaluator:
+            fitted = fit(cal, lambda designs, k: evaluator(designs, generation=k))
         store.write_selections(run_id, [
             {"rule": RULE, "design_id": int(i), "rank": k + 1}
             for k, i in enumerate(fitted.wide["design_id"])])
