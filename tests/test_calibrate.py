@@ -76,6 +76,12 @@ def test_run_is_stored_like_any_other(recovered):
     assert len(designs) == 2 * designs.generation.nunique()  # both points at every evaluation
     residuals = pd.read_csv(tmp_path / "residuals.csv")
     assert residuals.within.all() and (residuals.residual.abs() < 0.05).all()
+    written = pd.read_csv(tmp_path / "designs.csv")  # the run directory's contract files
+    assert written["design_id"].tolist() == designs["design_id"].tolist()
+    assert written["label"].tolist() == [f"g{g}-{k % 2}" for k, g in
+                                         enumerate(designs["generation"])]
+    metrics = pd.read_csv(tmp_path / "metrics.csv").dropna(subset=["value"])
+    assert len(metrics) == len(store.metrics(run_id))
 
 
 @pytest.mark.slow

@@ -250,7 +250,13 @@ def test_report_is_written(report):
     assert sorted(p.name for p in out.glob("fig*.png")) == [f"fig{n}.png" for n in range(14, 22)]
     table = pd.read_csv(out / "verdicts.csv")
     assert set(table.verdict) <= set(VERDICTS) and len(table) >= 20
-    assert "![Fig. 15" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text()
+    assert "![Fig. 15" in md
+    counts = table.verdict.value_counts()
+    assert ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS) + "." in md
+    as_written = pd.read_csv(out / "verdicts.csv", dtype=str, keep_default_na=False)
+    for row in as_written.itertuples():  # every verdict row is in the report's table
+        assert f"| {row.quantity} | {row.paper} |" in md and f"| {row.verdict} |" in md
 
 
 @pytest.mark.slow
