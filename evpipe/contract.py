@@ -33,7 +33,7 @@ ALIASES = {
 INTEGER_ALIASES = ("ns", "np")
 #: per-design quantities (no scenario prefix)
 PER_DESIGN = ("battery_mass_kg", *ALIASES)
-#: run modes the command line dispatches (the database records all but `reproduce`, which
-#: stores its designs as a simulate run and its study as an optimize run; `robustness` and
-#: `verify` analyse the picks of a stored study)
+#: run modes (`evpipe.app.RUNNERS` holds the runner of each); the database records all but
+#: `reproduce`, which stores its designs as a simulate run and its study as an optimize run;
+#: `robustness` and `verify` analyse the picks of a stored study
 MODES = ("simulate", "optimize", "calibrate", "reproduce", "robustness", "verify", "sensitivity")

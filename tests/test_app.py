@@ -127,6 +127,7 @@ def test_ctrl_c_on_the_command_line_exits_130_with_the_stored_status(tmp_path):
     assert err.strip().endswith("evpipe: interrupted")
 
 
+@pytest.mark.slow
 def test_bad_input_on_the_command_line_is_one_line_and_exit_2(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "evpipe", "optimizer.kind=moead", "mode=optimize",
@@ -157,3 +158,15 @@ def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):
     pd.testing.assert_frame_equal(metrics.sort_values(key).reset_index(drop=True),
                                   store.metrics(run_id).sort_values(key).reset_index(drop=True),
                                   check_dtype=False)
+
+
+def test_ctrl_c_inside_compiled_code_is_held_until_the_chunk_ends():
+    from evpipe.backends import deferred_interrupt
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append("the block ran to its end")
+    assert done and signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -53,6 +53,7 @@ def recovered(tmp_path_factory):
     return cfg, store, run_id, tmp_path
 
 
+@pytest.mark.slow
 def test_recovers_the_parameters(recovered):
     cfg, store, run_id, _ = recovered
     final = store.read_sql(
@@ -66,6 +67,7 @@ def test_recovers_the_parameters(recovered):
         assert params[path] == pytest.approx(true, rel=0.01), path
 
 
+@pytest.mark.slow
 def test_run_is_stored_like_any_other(recovered):
     _, store, run_id, tmp_path = recovered
     run = store.run(run_id)
@@ -74,8 +76,15 @@ def test_run_is_stored_like_any_other(recovered):
     assert len(designs) == 2 * designs.generation.nunique()  # both points at every evaluation
     residuals = pd.read_csv(tmp_path / "residuals.csv")
     assert residuals.within.all() and (residuals.residual.abs() < 0.05).all()
+    written = pd.read_csv(tmp_path / "designs.csv")  # the run directory's contract files
+    assert written["design_id"].tolist() == designs["design_id"].tolist()
+    assert written["label"].tolist() == [f"g{g}-{k % 2}" for k, g in
+                                         enumerate(designs["generation"])]
+    metrics = pd.read_csv(tmp_path / "metrics.csv").dropna(subset=["value"])
+    assert len(metrics) == len(store.metrics(run_id))
 
 
+@pytest.mark.slow
 def test_written_options_compose_and_carry_the_fit(recovered):
     _, _, _, tmp_path = recovered
     motor = OmegaConf.load(tmp_path / "motor" / "paper_calibrated.yaml")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -26,14 +27,14 @@ from evpipe.optimize.algorithms import EVProblem, IntegerRepair, make_algorithm
 from evpipe.optimize.study import (
     StudyState,
     load_checkpoint,
-    quiet,
     run_generations,
     save_checkpoint,
     update_archive,
 )
 from evpipe.problem import INVALID_CV, Objective, Problem, Variable
+from evpipe.progress import quiet
 from evpipe.runinfo import run_record
-from tests.conftest import CONF, compose_cfg
+from tests.conftest import CONF, compose_cfg, docs_page
 
 SMALL = ("optimizer.pop_size=12", "optimizer.n_gen=5")
 HERE = Path(__file__).parent
@@ -147,6 +148,7 @@ def test_cache_index_matches_other_varied_parameters(tmp_path, simulated):
     assert later(X)["cached"].tolist() == [True, False] and simulated["rows"] == 2
 
 
+@pytest.mark.slow
 def test_study_holds_no_lock_while_simulating(tmp_path, monkeypatch):
     cfg = _cfg(tmp_path, *SMALL)
     env = dict(os.environ, PYTHONPATH=str(HERE))
@@ -517,16 +519,13 @@ def test_grid_evaluates_the_full_factorial(tmp_path):
 # --- pymoo's own minimize ----------------------------------------------------------------------
 
 
-def test_evproblem_runs_under_pymoos_minimize_as_documented():
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.optimize import minimize
-
-    from evpipe.optimize import EVProblem
-
-    cfg = compose_cfg("+experiment=nedc_pareto")
-    problem = EVProblem.from_cfg(cfg)  # each population is simulated in memory, nothing stored
-    res = minimize(problem, NSGA2(pop_size=20, repair=problem.repair), ("n_gen", 10), seed=1)
-    last = problem.last.wide  # the last population: variables, feasibility and every metric
+def test_evproblem_runs_under_pymoos_minimize_as_documented(capsys):
+    page = docs_page("optimisation")
+    section = page[page.index("### EVProblem under pymoo's own `minimize`"):]
+    scope: dict = {}
+    exec(re.search(r"```python\n(.*?)```", section, re.S)[1], scope)  # the example as written
+    cfg, problem, res = scope["cfg"], scope["problem"], scope["res"]
+    last = problem.last.wide
 
     assert res.X.shape[1] == 4 and np.array_equal(res.X[:, :2], np.rint(res.X[:, :2]))
     battery_kg = res.X[:, 0] * res.X[:, 1] * cfg.cell.mass_kg  # objective 1: battery mass
@@ -536,3 +535,18 @@ def test_evproblem_runs_under_pymoos_minimize_as_documented():
     assert len(last) == 20 and {"max_speed.soc_end", "acceleration.v10_kmh"} <= set(last.columns)
     np.testing.assert_allclose(last["battery_mass_kg"], last.ns * last.np * cfg.cell.mass_kg)
     assert "design_id" not in last.columns and not last["cached"].any()
+
+
+def test_a_study_shows_one_progress_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("evpipe.progress.quiet", lambda: False)  # as on a terminal
+    cfg = _cfg(tmp_path, "optimizer.pop_size=6", "optimizer.n_gen=3")
+    store = Store(cfg.db.url)
+    run_id = main(cfg, store)
+    err = capsys.readouterr().err
+    final = err.replace("\r", "\n").strip().splitlines()[-1]
+    found = re.fullmatch(rf"{run_id} 3/3 gen \[.*\], evals (\d+) \(\d+/s\), feasible (\d+), "
+                         r"hv (-|[\d.e+-]+)", final.strip())
+    assert found, final
+    designs = store.designs(run_id)
+    assert int(found[1]) == len(designs) and int(found[2]) == int(designs["feasible"].sum())
+    assert err.count(f"{run_id} 0/3 gen") <= 1  # one line, redrawn in place

@@ -5,6 +5,7 @@ import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 from pathlib import Path
 
+import matplotlib.image
 import numpy as np
 import pandas as pd
 import pytest
@@ -19,7 +20,6 @@ from evpipe.report.labels import fmt, label, unit
 from evpipe.runinfo import run_record
 
 CONF = Path(__file__).resolve().parents[1] / "evpipe" / "conf"
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MASS = "vehicle.mass_kg"
 
 
@@ -130,15 +130,19 @@ def test_report_files_html_links_and_figures(study):
     assert {"front_matrix", "fronts_2d", "parallel", "convergence"} <= names
     assert picks["design_id"].notna().any() and "traces" in names  # every pick, one figure
     for png in out.glob("*.png"):
-        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
-        svg = png.with_suffix(".svg")
-        assert ET.parse(svg).getroot().tag.endswith("svg")
+        drawn = matplotlib.image.imread(png)[..., :3].reshape(-1, 3)
+        assert len(np.unique(drawn, axis=0)) > 16, png  # a drawn figure, not a blank canvas
+        assert ET.parse(png.with_suffix(".svg")).getroot().tag.endswith("svg")
+    ok = int((store.designs(run_id)["status"] == "ok").sum())
+    markers = (out / "front_matrix.svg").read_text().count("<use ")
+    assert markers >= ok  # every design that simulated is a point of the front matrix
 
 
 def _figure_bytes(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.suffix in (".png", ".svg")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("helper", ["one core", "helper fails"])
 def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkeypatch, helper):
     store, _, run_id, _, index = study
@@ -155,6 +159,7 @@ def tables(md: str) -> list[str]:
     return [line for line in md.splitlines() if line.startswith("|") or "SELECT" in line]
 
 
+@pytest.mark.slow
 def test_report_content_and_regeneration(study, tmp_path):
     store, cfg, run_id, picks, index = study
     md = (index.parent / "report.md").read_text()
@@ -181,6 +186,7 @@ def test_table_sql_reproduces_the_tables(study):
     assert (frame.filter(like="margin ") >= 0).all().all()  # picks come from the feasible front
 
 
+@pytest.mark.slow
 def test_cli_latest_without_pareto_or_feasible_designs(tmp_path, capsys):
     db = tmp_path / "cli.duckdb"
     cfg = compose_cfg("nofeasible")
