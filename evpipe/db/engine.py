@@ -36,6 +36,13 @@ DEFAULT_URL = "duckdb:///runs/evpipe.duckdb"
 DEFAULT_LOCK_TIMEOUT_S = 120.0
 _RETRY_S = 0.1
 _ALIAS = "evpipe"  # catalog name of an attached DuckDB file (views bind inside their own catalog)
+_HEADER_BYTES = 16  # a DuckDB file starts with 8 bytes of checksum and the magic "DUCK"
+_URL_FORMS = (
+    "give a DuckDB file path, duckdb:///<file> or postgresql+psycopg://user@host:5432/dbname"
+)
+# what DuckDB says when another process holds the file (worth waiting for)
+_DUCKDB_LOCKED = "could not set lock on file"
+_INTERRUPTED = "Query interrupted"  # DuckDB's RuntimeError when Ctrl-C stops a statement
 
 # Settings of a read-only DuckDB connection, fixed when it opens, before any user SQL runs.
 READ_ONLY_DUCKDB_CONFIG = {
@@ -56,13 +63,44 @@ def normalize_url(url_or_path: str) -> str:
     return "duckdb:///" + text
 
 
+def parse_url(url_or_path) -> sa.URL:
+    """The SQLAlchemy URL of a database given as a URL or a DuckDB file path; StoreError (one
+    line saying what is allowed) for an empty or malformed one, or one naming no DuckDB file."""
+    text = "" if url_or_path is None else str(url_or_path).strip()
+    if not text:
+        raise StoreError(f"database URL {text!r} is empty; {_URL_FORMS}")
+    try:
+        url = sa.make_url(normalize_url(text))
+    except sa.exc.ArgumentError:
+        raise StoreError(f"database URL {text!r} is not a URL; {_URL_FORMS}") from None
+    if url.get_backend_name() == "duckdb" and not url.database:
+        raise StoreError(f"database URL {text!r} names no DuckDB file; {_URL_FORMS}")
+    return url
+
+
+def duckdb_file_problem(path: Path) -> str | None:
+    """Why the existing `path` cannot be a DuckDB database file, or None if it may be one."""
+    if path.is_dir():
+        return "is a directory, not a DuckDB database file"
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_HEADER_BYTES)
+    except OSError as exc:
+        return f"cannot be read: {exc.strerror}"
+    if head.startswith(b"SQLite format 3\0"):
+        return "is a SQLite database; evpipe stores into DuckDB files or PostgreSQL"
+    if len(head) < _HEADER_BYTES or head[8:12] != b"DUCK":
+        return f"is not a DuckDB database file ({len(head)}-byte start without DuckDB's magic)"
+    return None
+
+
 class Database:
     """An engine plus the locking discipline that fits its backend."""
 
     def __init__(
         self, url: str, read_only: bool = False, lock_timeout_s: float = DEFAULT_LOCK_TIMEOUT_S
     ):
-        self.url = sa.make_url(normalize_url(url))
+        self.url = parse_url(url)
         self.read_only = read_only
         self.lock_timeout_s = float(lock_timeout_s)
         self.dialect = self.url.get_backend_name()
@@ -79,7 +117,18 @@ class Database:
         # one DuckDB connection serves every thread, so sessions of threads take turns
         self._threads = threading.RLock()
         self._session = threading.local()
-        self.engine = self._create_engine()
+        self._file_id: tuple[int, int] | None = None  # (device, inode) of the file first opened
+        try:
+            self.engine = self._create_engine()
+        except sa.exc.NoSuchModuleError:
+            raise StoreError(
+                f"database URL {self.label}: unknown kind {self.dialect!r}; {_URL_FORMS}"
+            ) from None
+        except ModuleNotFoundError as exc:
+            raise StoreError(
+                f"database URL {self.label}: its driver {exc.name!r} is not installed (evpipe "
+                f"brings those of DuckDB and PostgreSQL); {_URL_FORMS}"
+            ) from None
 
     @property
     def _attaches(self) -> bool:
@@ -134,6 +183,14 @@ class Database:
             self._session.conn = conn
             try:
                 yield conn
+            except RuntimeError as exc:
+                if str(exc) == _INTERRUPTED:  # Ctrl-C inside a DuckDB statement
+                    raise KeyboardInterrupt from exc
+                raise
+            except sa.exc.DBAPIError as exc:
+                if isinstance(exc, _BUGS):
+                    raise
+                raise StoreError(f"database {self.label}: {first_line(exc.orig)}") from None
             finally:
                 self._session.conn = None
                 self._disconnect(conn)
@@ -171,7 +228,7 @@ class Database:
             yield
             return
         if not self.read_only:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._prepare_lock_file()
         try:
             self._lock.acquire()
         except Timeout:
@@ -187,6 +244,18 @@ class Database:
         finally:
             self._lock.release()
 
+    def _prepare_lock_file(self) -> None:
+        """Create the file's folder and lock file, so that a place evpipe may not write to fails
+        at once (filelock would wait the whole lock timeout for it)."""
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            open(self._lock.lock_file, "a").close()
+        except OSError as exc:
+            raise StoreError(
+                f"database {self.label}: cannot create {exc.filename or self._lock.lock_file}: "
+                f"{exc.strerror} (choose a db.url in a folder you may write to)"
+            ) from None
+
     def _connect(self, deadline: float) -> sa.Connection:
         """Connect (for a file: attach it), retrying while a process outside our lock (a duckdb
         shell) holds the file."""
@@ -197,6 +266,8 @@ class Database:
                 self._give_up(first_line(getattr(exc, "orig", exc)), deadline)
 
     def _open(self) -> sa.Connection:
+        if self.path is not None:
+            self._check_file()
         conn = self.engine.connect()
         if self._attaches:
             try:
@@ -206,9 +277,26 @@ class Database:
                 raise
         return conn
 
+    def _check_file(self) -> None:
+        """Refuse a file that is not a DuckDB database, and (when writing) a file that is no
+        longer the one this Database first opened: moved, deleted or replaced while in use."""
+        exists = self.path.exists()
+        problem = duckdb_file_problem(self.path) if exists else None
+        if problem:
+            raise StoreError(f"database {self.label} {problem}")
+        if not self._attaches:
+            return
+        if self._file_id is not None:
+            stat = self.path.stat() if exists else None
+            if stat is None or (stat.st_dev, stat.st_ino) != self._file_id:
+                raise StoreError(
+                    f"database {self.label} was moved, deleted or replaced while in use; its "
+                    "running runs are marked 'interrupted' when evpipe next opens it to write"
+                )
+
     def _give_up(self, reason: str, deadline: float) -> None:
         """Raise unless the failure is a lock that may still be released before the deadline."""
-        if "lock" not in reason.lower():
+        if _DUCKDB_LOCKED not in reason.lower():
             raise StoreError(f"database {self.label} cannot be opened: {reason}") from None
         if time.monotonic() > deadline:
             raise StoreBusy(f"database {self.label} stayed locked: {reason}") from None
@@ -220,6 +308,9 @@ class Database:
         mode = " (READ_ONLY)" if self.read_only else ""
         raw.execute(f"ATTACH {_literal(str(self.path))} AS {_ALIAS}{mode}")
         raw.execute(f"USE {_ALIAS}")
+        if self._file_id is None:
+            stat = self.path.stat()
+            self._file_id = (stat.st_dev, stat.st_ino)
 
     def _disconnect(self, conn: sa.Connection) -> None:
         try:
@@ -257,6 +348,11 @@ def _read_only_postgresql(dbapi_conn, _record) -> None:
 
 def _literal(text: str) -> str:
     return "'" + text.replace("'", "''") + "'"
+
+
+# driver errors that point at evpipe's own SQL; any other (a damaged file, a lost server) is a
+# StoreError the user can act on
+_BUGS = (sa.exc.ProgrammingError, sa.exc.IntegrityError, sa.exc.DataError)
 
 
 def first_line(exc: BaseException) -> str:

@@ -190,11 +190,14 @@ class Store:
             ).scalars()
         )
         if s.schema_version.name not in tables:
-            ours = sorted(tables & set(s.metadata.tables) | tables & {s.VIEW_NAME})
-            if ours or self.read_only:
+            ours = tables & (set(s.metadata.tables) | {s.VIEW_NAME})
+            # a DuckDB file is evpipe's alone; a PostgreSQL schema may hold other tables too
+            foreign = sorted(tables if self.db.path is not None else ours)
+            if foreign or self.read_only:
                 raise SchemaError(
                     f"{self.db.label} is not an evpipe database (no schema_version "
-                    f"table{'; has ' + ', '.join(ours) if ours else ''})"
+                    f"table{'; has ' + ', '.join(foreign[:5]) if foreign else ''}): use another "
+                    "db.url"
                 )
             self._create_schema(conn)
             return
@@ -547,11 +550,14 @@ class Store:
             conn.execute(s.generations.insert(), row)
 
     def write_pareto(self, run_id: str, design_ids: Iterable[int]) -> None:
-        """Set the run's Pareto front (replacing a previously written one)."""
+        """Set the run's Pareto front (replacing a previously written one). The run's
+        selections are picks from its front, so a new front removes them (a report picks
+        again)."""
         rows = [dict(run_id=run_id, design_id=int(i)) for i in design_ids]
         with self.db.begin() as conn:
             self._require_run(conn, run_id)
             conn.execute(s.pareto.delete().where(s.pareto.c.run_id == run_id))
+            conn.execute(s.selections.delete().where(s.selections.c.run_id == run_id))
             if rows:
                 conn.execute(s.pareto.insert(), rows)
 
@@ -570,6 +576,7 @@ class Store:
         ]
         with self.db.begin() as conn:
             self._require_run(conn, run_id)
+            self._require_on_front(conn, run_id, {r["design_id"] for r in records})
             rules = sorted({r["rule"] for r in records})
             conn.execute(
                 s.selections.delete().where(
@@ -645,6 +652,20 @@ class Store:
         query = sa.select(t).where(t.c.run_id == run_id)
         with self.db.begin() as conn:
             return _frame(conn.execute(query), {"value": "float64", "conf": "float64"})
+
+    @staticmethod
+    def _require_on_front(conn: sa.Connection, run_id: str, design_ids: set[int]) -> None:
+        """Refuse picks outside the run's stored Pareto front (when it has one)."""
+        front = set(
+            conn.execute(sa.select(s.pareto.c.design_id).where(s.pareto.c.run_id == run_id))
+            .scalars()
+        )
+        outside = sorted(design_ids - front) if front else []
+        if outside:
+            raise StoreError(
+                f"selections of run {run_id}: design {outside[0]} is not in the run's Pareto "
+                "front; decision rules pick from the front"
+            )
 
     def write_traces(self, design_id: int, traces_df: pd.DataFrame) -> None:
         """Store a design's time series (replacing earlier traces of the same scenarios)."""
