@@ -29,6 +29,7 @@ from evpipe.problem import Problem, design_points
 from evpipe.progress import steps_line
 from evpipe.registry import Registry
 from evpipe.runinfo import output_dir, recorded_run
+from evpipe.settings import check_config
 
 
 def summary_table(wide: pd.DataFrame, labels: list[str]) -> str:
@@ -102,6 +103,7 @@ for _mode in analysis.MODES:  # robustness, verify (the picks of `study`), sensi
 def run(cfg: DictConfig) -> str:
     """Validate everything, then run the runner of `mode`. Returns the run_id."""
     runner = RUNNERS.lookup(cfg.mode)
+    check_config(cfg)
     evpipe.validate(cfg)
     Problem.from_cfg(cfg)
     if cfg.mode == "optimize" and cfg.report:

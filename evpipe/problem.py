@@ -9,14 +9,17 @@ never sees NaN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
+from evpipe.components.base import check_value
 from evpipe.contract import ALIASES, PER_DESIGN
 from evpipe.errors import ConfigError
+from evpipe.settings import check_design_points, parameter_meta
 from evpipe.sim.api import scenarios
 
 INVALID_CV = 1e6  # violation of a failed design: finite and far above any real violation
@@ -82,7 +85,7 @@ class Problem:
         if spec is None:
             raise ConfigError("problem: missing; choose one with problem=<name> (e.g. paper)")
         variables = tuple(
-            _variable(cfg, i, v) for i, v in enumerate(_entries(spec, "variables", required=True))
+            _variable(i, v) for i, v in enumerate(_entries(spec, "variables", required=True))
         )
         _unique("problem.variables", [v.name for v in variables])
         keys = _Keys(cfg, variables)
@@ -152,8 +155,7 @@ def design_points(cfg: DictConfig, store=None) -> dict[str, dict]:
     """The configured design points by label (`design_<i>` when a point has none). With the
     results `store`, a point `{design_id: N}` is stored design N (evpipe.analysis.reuse)."""
     points = OmegaConf.to_container(cfg.design.points, resolve=True) or []
-    if not points:
-        raise ConfigError("design.points: empty; give at least one {ns, np, emf, rg} point")
+    check_design_points(points)
     if store is not None:
         from evpipe.analysis.reuse import resolve_points
 
@@ -195,25 +197,29 @@ def _unique(where: str, names: list[str]) -> None:
 
 
 def _number(where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{where}: must be a number, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where}={value!r}: must be a finite number")
     return float(value)
 
 
-def _variable(cfg: DictConfig, i: int, v: DictConfig) -> Variable:
+def _variable(i: int, v: DictConfig) -> Variable:
+    """A declared variable; its bounds must lie in the declared range of the parameter."""
     where = f"problem.variables[{i}]"
     name = str(v.get("name"))
-    path = ALIASES.get(name, name)
-    current = OmegaConf.select(cfg, path, default=None)
-    if isinstance(current, bool) or not isinstance(current, int | float):
+    try:
+        path, meta = parameter_meta(name)
+    except ConfigError:
         raise ConfigError(
             f"{where}.name: {name!r} is not a numeric config parameter; use one of "
             f"{sorted(ALIASES)} or a dotted path such as vehicle.mass_kg"
-        )
+        ) from None
     vtype = v.get("type")
     if vtype not in VARIABLE_TYPES:
         raise ConfigError(f"{where}.type: {vtype!r} for {name}; allowed: {list(VARIABLE_TYPES)}")
-    low, high = _number(f"{where}.low", v.get("low")), _number(f"{where}.high", v.get("high"))
+    if meta["integer"] and vtype != "int":
+        raise ConfigError(f"{where}.type: {vtype!r} for {name}, a whole number; use type int")
+    low = check_value(f"{where}.low", v.get("low"), meta)
+    high = check_value(f"{where}.high", v.get("high"), meta)
     if low >= high:
         raise ConfigError(f"{where}: low ({low:g}) must be below high ({high:g}) for {name}")
     if vtype == "int" and not (low.is_integer() and high.is_integer()):

@@ -126,7 +126,10 @@ def test_any_numeric_parameter_can_be_a_variable_and_an_objective(cfg):
     [
         ("variables", [{"name": "ns", "type": "int", "low": 5, "high": 5}], "low .* below high"),
         ("variables", [{"name": "ns", "type": "float", "low": 1, "high": 5}], "allowed:"),
-        ("variables", [{"name": "np", "type": "int", "low": 1.5, "high": 5}], "integer bounds"),
+        ("variables", [{"name": "np", "type": "int", "low": 1.5, "high": 5}], "must be an integer"),
+        ("variables", [{"name": "ns", "type": "int", "low": -10, "high": 5}], r"in \[1, 100\]"),
+        ("variables", [{"name": "ns", "type": "real", "low": 1, "high": 5}], "use type int"),
+        ("constraints", [{"key": "battery_mass_kg", "min": float("nan")}], "finite number"),
         (
             "variables",
             [{"name": "vehicle.mas_kg", "type": "real", "low": 1, "high": 5}],

@@ -24,14 +24,20 @@ def numeric_fields(cls) -> list[dataclasses.Field]:
 def check_value(key: str, value: Any, meta: Mapping) -> float:
     """Return `value` as float if it lies in the declared range, else raise a one-line error."""
     kind = "an integer" if meta["integer"] else "a number"
-    allowed = f"must be {kind} in [{meta['low']:g}, {meta['high']:g}] {meta['unit']}".rstrip()
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    low, high = _bound(meta["low"]), _bound(meta["high"])
+    allowed = f"must be {kind} in [{low}, {high}] {meta['unit']}".rstrip()
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{key}={value!r}: {allowed}")
     if meta["integer"] and float(value) != int(value):
         raise ConfigError(f"{key}={value!r}: {allowed}")
-    if not math.isfinite(value) or not meta["low"] <= value <= meta["high"]:
+    if not meta["low"] <= value <= meta["high"]:
         raise ConfigError(f"{key}={value!r}: {allowed}")
     return float(value)
+
+
+def _bound(x: float) -> str:
+    """A range bound as written: whole numbers in full (4294967295, not 4.29497e+09)."""
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
 
 
 def build_component(cls, section: str, values: Mapping):

@@ -32,6 +32,8 @@ seed: 0
 resume: null           # optimise only: a run_id or `latest` to continue an interrupted study
 report: true           # write a report under reports/<name>/<run_id>/ at the end of a study
 study: null            # mode=robustness|verify: the stored study (run_id or latest) to analyse
+scenario: {}           # filled by the groups above; stays empty with scenario=[] (or performance=[])
+performance: {}
 
 hydra:
   run:

@@ -27,6 +27,7 @@ from pymoo.core.callback import Callback
 from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
+from evpipe.errors import ConfigError
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
 from evpipe.progress import study_line
@@ -69,9 +70,24 @@ def save_checkpoint(state: StudyState, path: Path) -> None:
 
 
 def load_checkpoint(path: Path) -> StudyState:
-    """Read a state written by save_checkpoint."""
-    with open(path, "rb") as f:
-        return dill.load(f)
+    """Read a state written by save_checkpoint; ConfigError (one line) for a file that is not
+    one (damaged, truncated, or something else under the checkpoint's name)."""
+    try:
+        with open(path, "rb") as f:
+            state = dill.load(f)
+    except Exception as exc:  # unpickling garbage fails in many ways (EOF, bad opcode, imports)
+        message = str(exc).strip().splitlines()
+        raise _unreadable(path, f"{type(exc).__name__}: {message[0] if message else ''}") from None
+    if not isinstance(state, StudyState):
+        raise _unreadable(path, f"it holds a {type(state).__name__}")
+    return state
+
+
+def _unreadable(path: Path, why: str) -> ConfigError:
+    return ConfigError(
+        f"resume: checkpoint {path} is not a readable evpipe checkpoint ({why}); start a new "
+        "run instead (the evaluation cache reuses every design already stored)"
+    )
 
 
 def update_archive(archive: pd.DataFrame | None, wide: pd.DataFrame, problem: Problem):
