@@ -42,9 +42,9 @@ def choice(default: str, allowed: tuple[str, ...], doc: str):
     return dataclasses.field(default=default, metadata=meta)
 
 
-def text(default: str | None, doc: str, optional: bool = False):
-    """A non-empty string (or null when `optional`)."""
-    meta = {"kind": "text", "optional": optional, "doc": doc}
+def text(default: str | None, doc: str, optional: bool = False, what: str = "a non-empty string"):
+    """A non-empty string (or null when `optional`); `what` says which in messages."""
+    meta = {"kind": "text", "optional": optional, "what": what, "doc": doc}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -74,7 +74,8 @@ class Run:
 class Db:
     """The results database (conf/db)."""
 
-    url: str = text("duckdb:///runs/evpipe.duckdb", "SQLAlchemy URL or DuckDB file path")
+    url: str = text("duckdb:///runs/evpipe.duckdb", "SQLAlchemy URL or DuckDB file path",
+                    what="a DuckDB file path, duckdb:///<file> or postgresql+psycopg://...")
     cache: bool = flag(True, "reuse stored results of equal designs")
     lock_timeout_s: float = param(120.0, 0.0, 86400.0, "s", "longest wait for the file lock")
 
@@ -193,7 +194,7 @@ def _check(key: str, value, meta: Mapping):
     if kind == "text" and not (value is None and meta["optional"]):
         if not isinstance(value, str) or not value.strip():
             null = " (or null)" if meta["optional"] else ""
-            raise ConfigError(f"{key}={value!r}: must be a non-empty string{null}")
+            raise ConfigError(f"{key}={value!r}: must be {meta['what']}{null}")
     if kind == "levels":
         items = value.items() if isinstance(value, Mapping) else [(None, value)]
         for name, n in items:
