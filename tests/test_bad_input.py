@@ -1,8 +1,9 @@
 """Bad input and a hostile environment: one line naming what is wrong, nothing lost or damaged.
 
-The database half: URLs that name no usable database, files that are not (or no longer) a
-DuckDB database, a place evpipe may not write to, the file moved away while a run writes to it,
-and Ctrl-C inside a database statement.
+URLs that name no usable database, files that are not (or no longer) a DuckDB database, a place
+evpipe may not write to, the file moved away while a run writes to it, Ctrl-C inside a database
+statement, picks that are no longer on a run's front, a report folder that is a file, and
+checkpoints that are not one. (Generated bad config values: tests/test_bad_values.py.)
 """
 
 import hashlib
@@ -20,6 +21,7 @@ import pytest
 from db_synth import batch, run_kwargs, two_studies
 
 from evpipe.db import SchemaError, Store, StoreError
+from evpipe.errors import EvpipeError
 
 HERE = Path(__file__).parent
 
@@ -185,3 +187,110 @@ def test_ctrl_c_inside_a_duckdb_statement_is_a_keyboard_interrupt(tmp_path):
     assert store.run(run_id)["status"] == "interrupted"
     store.write_designs(run_id, *batch(2))
     assert len(store.designs(run_id)) == 2
+
+
+def test_a_new_front_removes_the_picks_of_the_old_one(tmp_path):
+    store = Store(str(tmp_path / "ev.duckdb"))
+    run_id = store.start_run(**run_kwargs())
+    ids = store.write_designs(run_id, *batch(4))
+    store.write_pareto(run_id, ids[:3])
+    store.write_selections(run_id, [{"rule": "knee", "design_id": ids[2], "rank": 1},
+                                    {"rule": "weighted_sum", "design_id": ids[1], "rank": 1}])
+    store.write_pareto(run_id, ids[:2])  # a resumed study ends with another front
+    picks = "SELECT rule, design_id FROM selections WHERE run_id = :r"
+    assert store.read_sql(picks, {"r": run_id}).empty
+    with pytest.raises(StoreError) as err:
+        store.write_selections(run_id, [{"rule": "knee", "design_id": ids[2], "rank": 1}])
+    assert f"design {ids[2]} is not in the run's Pareto front" in _one_line(err.value)
+    store.write_selections(run_id, [{"rule": "knee", "design_id": ids[1], "rank": 1}])
+    assert store.read_sql(picks, {"r": run_id}).values.tolist() == [["knee", ids[1]]]
+
+
+@pytest.mark.parametrize("out", ["file", "file/sub"])
+def test_a_report_folder_that_is_a_file_is_refused_before_any_pick_is_written(
+    tmp_path, capsys, out
+):
+    from evpipe.report.__main__ import main
+
+    db = tmp_path / "ev.duckdb"
+    with Store(str(db)) as store:
+        two_studies(store)
+    (tmp_path / "file").write_text("not a folder")
+    before = _digest(db)
+    with pytest.raises(SystemExit) as done:
+        main(["run=latest", f"db={db}", f"out={tmp_path / out}"])
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and err.count("\n") == 1
+    assert err.startswith("evpipe-report: error: out=") and "is a file" in err
+    assert _digest(db) == before  # no picks, no traces
+
+
+@pytest.mark.parametrize("content", [b"", b"\x80\x04\x95", os.urandom(4096), b"plain text\n"])
+def test_a_checkpoint_that_is_not_one_is_a_one_line_error(tmp_path, content):
+    import pickle
+
+    from evpipe.optimize.study import load_checkpoint
+
+    path = tmp_path / "run.pkl"
+    path.write_bytes(content)
+    with pytest.raises(EvpipeError) as err:
+        load_checkpoint(path)
+    assert "is not a readable evpipe checkpoint" in _one_line(err.value)
+    path.write_bytes(pickle.dumps({"not": "a state"}))
+    with pytest.raises(EvpipeError, match="it holds a dict"):
+        load_checkpoint(path)
+
+
+def test_resume_from_a_damaged_checkpoint_is_refused_and_the_run_left_as_it_was(tmp_path):
+    from evpipe import app
+    from tests.conftest import compose_cfg
+
+    db, ckpt = tmp_path / "ev.duckdb", tmp_path / "ck"
+    with Store(str(db)) as store:
+        run_id = store.start_run(**{**run_kwargs("nedc_pareto"), "seed": 0})
+        store.finish_run(run_id, "interrupted")
+    ckpt.mkdir()
+    (ckpt / f"{run_id}.pkl").write_bytes(os.urandom(2048))
+    before = _digest(db)
+    cfg = compose_cfg("+experiment=nedc_pareto", f"db.url=duckdb:///{db}", f"resume={run_id}",
+                      f"optimizer.checkpoint_dir={ckpt}")
+    with pytest.raises(EvpipeError) as err:
+        app.run(cfg)
+    assert f"checkpoint {ckpt / run_id}.pkl is not a readable evpipe checkpoint" in _one_line(
+        err.value)
+    assert _digest(db) == before
+    with Store(str(db), read_only=True) as store:
+        assert store.run(run_id)["status"] == "interrupted"
+
+
+CTRL_C_DURING_A_WRITE = """
+import os, signal, sys, threading
+from evpipe.db.store import Store
+from evpipe.app import main
+
+write = Store.write_designs
+
+def slow_write(self, *args, **kwargs):  # Ctrl-C lands inside a database statement
+    threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+    with self.db.begin() as conn:
+        conn.exec_driver_sql("SELECT count(*) FROM range(100000000000) a")
+    return write(self, *args, **kwargs)
+
+Store.write_designs = slow_write
+sys.argv = ["evpipe", "db.url=duckdb:///{db}", "hydra.run.dir={out}"]
+main()
+"""
+
+
+def test_ctrl_c_during_a_database_write_stores_interrupted_and_exits_130(tmp_path):
+    db = tmp_path / "ev.duckdb"
+    script = CTRL_C_DURING_A_WRITE.format(db=db, out=tmp_path / "out")
+    env = dict(os.environ, PYTHONPATH=str(HERE.parent))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=300)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "evpipe: interrupted" in done.stderr
+    with Store(str(db), read_only=True) as store:
+        [status] = store.read_sql("SELECT status FROM runs")["status"]
+        assert status == "interrupted"
+        assert store.designs().empty  # the interrupted batch left nothing half-written

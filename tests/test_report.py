@@ -201,11 +201,13 @@ def test_cli_latest_without_pareto_or_feasible_designs(tmp_path, capsys):
     assert "no rule found a candidate; nothing was written" in said.err
     md = index.with_name("report.md").read_text()
     assert "no candidate left" in md and "computed here" in md
-    assert main(["run=nope", f"db={db}"]) == 1
+    assert main(["run=nope", f"db={db}"]) == 2
     assert "unknown run_id" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="unknown argument 'colour=red'"):
+    with pytest.raises(SystemExit) as refused:
         main(["run=latest", "colour=red"])
-    assert main(["run=latest", f"db={tmp_path / 'missing.duckdb'}"]) == 1
+    assert refused.value.code == 2
+    assert "unknown argument 'colour=red'" in capsys.readouterr().err
+    assert main(["run=latest", f"db={tmp_path / 'missing.duckdb'}"]) == 2
     assert not (tmp_path / "missing.duckdb").exists()
 
 

@@ -15,7 +15,9 @@ figure as SVG too. Messages go to stderr, the path of index.html to stdout.
 from __future__ import annotations
 
 import logging
+import os
 import sys
+from pathlib import Path
 
 from omegaconf import OmegaConf
 
@@ -34,7 +36,7 @@ ALLOWED = {"run": None, "sweep": None, "compare": None, "db": DEFAULT_URL, "out"
 
 
 def parse(argv: list[str]) -> dict:
-    """key=value arguments, with a one-line error for anything else."""
+    """key=value arguments; anything else is refused in one line (exit status 2)."""
     if any(arg in ("-h", "--help") for arg in argv):
         print(__doc__.strip())
         raise SystemExit(0)
@@ -42,19 +44,37 @@ def parse(argv: list[str]) -> dict:
     for arg in argv:
         key, sep, value = arg.partition("=")
         if not sep or key not in ALLOWED:
-            raise SystemExit(f"error: unknown argument {arg!r}; allowed: {', '.join(ALLOWED)}"
-                             f"\nusage: {USAGE}")
+            refuse(f"unknown argument {arg!r}; allowed: {', '.join(f'{k}=' for k in ALLOWED)}")
         args[key] = value
     if args["run"] and "," in args["run"]:
         args["compare"], args["run"] = args["run"], None
     if sum(bool(args[k]) for k in ("run", "sweep", "compare")) != 1:
-        raise SystemExit(f"error: give one of run=<run_id|latest>, sweep=<dir|latest> or "
-                         f"compare=<run_id>,<run_id>\nusage: {USAGE}")
+        refuse("give one of run=<run_id|latest>, sweep=<multirun dir|latest> or "
+               "compare=<run_id>,<run_id>")
     if args["select"] not in ("auto", "never"):
-        raise SystemExit(f"error: select={args['select']!r}; allowed: auto, never")
+        refuse(f"select={args['select']!r}; allowed: auto, never")
     if args["svg"] not in ("false", "true"):
-        raise SystemExit(f"error: svg={args['svg']!r}; allowed: false, true")
+        refuse(f"svg={args['svg']!r}; allowed: false, true")
+    check_out(args["out"])
     return args
+
+
+def check_out(out: str | None) -> None:
+    """`out` (default: reports/) must be a folder, or a path a folder can be made at, before
+    anything (picks included) is written."""
+    path = Path(out or "reports")
+    existing = next(p for p in (path, *path.parents) if p.exists())  # '.' or '/' at last
+    if not existing.is_dir():
+        refuse(f"out={out or 'reports'}: {existing} is a file; give the folder for the report "
+               "(made if missing)")
+    if not os.access(existing, os.W_OK):
+        refuse(f"out={out or 'reports'}: cannot write in {existing}")
+
+
+def refuse(message: str) -> None:
+    """A one-line error for bad input, exit status 2."""
+    print(f"evpipe-report: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def resolve_run(store: Store, run: str, name: str | None) -> str:
@@ -128,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         with Store(args["db"], read_only=True) as store:
             path = write(store, target, out_dir=args["out"], svg=args["svg"] == "true")
     except (StoreError, DecisionError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        print(f"evpipe-report: error: {exc}", file=sys.stderr)
+        return 2
     print(path)
     return 0
 
