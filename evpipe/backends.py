@@ -20,8 +20,8 @@ import pandas as pd
 from omegaconf import DictConfig
 
 import evpipe
-from evpipe.errors import ConfigError
 from evpipe.registry import Registry
+from evpipe.settings import setting
 
 STATUS_COLUMNS = ["status", "failure_reason", "battery_mass_kg"]
 Backend = Callable[[pd.DataFrame], tuple[pd.DataFrame, pd.DataFrame]]
@@ -72,24 +72,10 @@ def combine(starts: Iterable[int], parts: Iterable[tuple[pd.DataFrame, pd.DataFr
     return pd.concat(status, ignore_index=True), pd.concat(metrics, ignore_index=True)
 
 
-def positive(ev: DictConfig, key: str, kind=int) -> int | float:
-    """`evaluator.<key>` as a number > 0 (an integer for kind=int), else a one-line error."""
-    value = ev.get(key)
-    try:
-        number = kind(value)
-        valid = number > 0 and (kind is float or number == float(value))
-    except (TypeError, ValueError):
-        valid = False
-    if not valid:
-        what = "an integer >= 1" if kind is int else "a number > 0"
-        raise ConfigError(f"evaluator.{key}: must be {what}, got {value!r}")
-    return number
-
-
 @BACKENDS.register("serial")
 def serial_backend(cfg: DictConfig) -> Backend:
     """Simulate in this process, `cfg.evaluator.chunk_size` designs per evpipe.simulate call."""
-    size = positive(cfg.evaluator, "chunk_size")
+    size = setting("evaluator", cfg.evaluator, "chunk_size")
 
     def run(designs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
         starts, parts = chunks(designs, size)

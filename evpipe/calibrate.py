@@ -32,6 +32,7 @@ from evpipe.errors import ConfigError
 from evpipe.outputs import write_stored_outputs
 from evpipe.problem import design_points
 from evpipe.runinfo import recorded_run
+from evpipe.settings import setting
 from evpipe.sim.api import scenarios
 
 log = logging.getLogger(__name__)
@@ -101,8 +102,8 @@ class Calibration:
             raise ConfigError(f"calibration.conf_dir={str(conf_dir)!r}: not a directory")
         used = {t.design for t in targets}
         return cls(params, targets, {k: v for k, v in designs.items() if k in used}, output,
-                   conf_dir, _positive(spec, "max_evaluations", 200, integer=True),
-                   _positive(spec, "diff_step", 1e-3))
+                   conf_dir, setting("calibration", spec, "max_evaluations"),
+                   setting("calibration", spec, "diff_step"))
 
     def design_table(self, x: np.ndarray) -> pd.DataFrame:
         """One row per design point: the design variables and the parameter values x."""
@@ -137,15 +138,6 @@ def _list(spec: dict, key: str) -> list:
     if not isinstance(entries, list) or not entries:
         raise ConfigError(f"calibration.{key}: must be a non-empty list")
     return entries
-
-
-def _positive(spec: dict, key: str, default, integer: bool = False):
-    value = spec.get(key, default)
-    ok = isinstance(value, int if integer else int | float) and not isinstance(value, bool)
-    if not ok or value <= 0:
-        kind = "a positive integer" if integer else "a positive number"
-        raise ConfigError(f"calibration.{key}={value!r}: must be {kind}")
-    return value
 
 
 def _number(where: str, entry: dict, key: str) -> float:

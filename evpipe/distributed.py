@@ -26,8 +26,9 @@ import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
 import evpipe
-from evpipe.backends import chunks, combine, positive, simulate_status
+from evpipe.backends import chunks, combine, simulate_status
 from evpipe.errors import ConfigError
+from evpipe.settings import setting
 
 log = logging.getLogger(__name__)
 
@@ -55,9 +56,9 @@ class DaskBackend:
             raise ConfigError("evaluator=dask: Dask is not installed; pip install 'evpipe[dask]'")
         ev = cfg.evaluator
         self.address = str(ev.get("address") or "")
-        self.n_workers = positive(ev, "n_workers")
-        self.chunk_size = positive(ev, "chunk_size")
-        self.timeout_s = positive(ev, "timeout_s", float)
+        self.n_workers = setting("evaluator", ev, "n_workers")
+        self.chunk_size = setting("evaluator", ev, "chunk_size")
+        self.timeout_s = setting("evaluator", ev, "timeout_s")
         self.config = OmegaConf.to_container(cfg, resolve=True)
         text = json.dumps(self.config, sort_keys=True, default=str)
         self.token = hashlib.sha256(text.encode()).hexdigest()[:16]

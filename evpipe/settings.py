@@ -164,6 +164,16 @@ class Grid(_Optimizer):
     batch_size: int = count(500, 1, MAX_CHUNK, "grid points per generation")
 
 
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """The scalar settings of conf/calibration (its parameters and targets are checked by
+    evpipe.calibrate against the components' ranges)."""
+
+    max_evaluations: int = count(200, 1, 100_000, "least-squares function evaluations")
+    diff_step: float = param(1e-3, 1e-9, 0.5, "", "finite-difference step, a fraction of the "
+                             "parameter's bound range")
+
+
 #: kind -> declared settings, for the sections selected by a `kind` key
 EVALUATORS = {"serial": SerialEvaluator, "dask": DaskEvaluator}
 OPTIMIZERS = {"nsga2": Nsga2, "nsga3": Nsga3, "ctaea": Ctaea, "random": RandomSearch, "grid": Grid}
@@ -210,10 +220,28 @@ def _names(cls) -> str:
 
 def _by_kind(where: str, values, kinds: Mapping[str, type]):
     """A section whose `kind` selects its declared settings."""
+    return build_settings(_kind(where, values, kinds), where, values)
+
+
+def _kind(where: str, values, kinds: Mapping[str, type]) -> type:
+    """The settings class that the section's `kind` selects (the registries' message)."""
     kind = values.get("kind") if isinstance(values, Mapping) else None
     if kind not in kinds:
-        raise ConfigError(f"{where}.kind={kind!r}: must be one of {', '.join(kinds)}")
-    return build_settings(kinds[kind], where, values)
+        raise ConfigError(f"{where}.kind: unknown {kind!r}; allowed: {', '.join(kinds)}")
+    return kinds[kind]
+
+
+def setting(where: str, values: Mapping, name: str):
+    """One declared setting of section `where` (optimizer, evaluator, calibration) read from its
+    config `values`, checked (an int for whole numbers); the declared default when absent."""
+    kinds = {"optimizer": OPTIMIZERS, "evaluator": EVALUATORS}.get(where)
+    cls = _kind(where, values, kinds) if kinds else {"calibration": Calibration}[where]
+    field = {f.name: f for f in dataclasses.fields(cls)}[name]
+    value = values.get(name, field.default)
+    if "low" not in field.metadata:
+        return _check(f"{where}.{name}", value, field.metadata)
+    number = check_value(f"{where}.{name}", value, field.metadata)
+    return int(number) if field.metadata["integer"] else number
 
 
 def parameter_meta(name: str) -> tuple[str, Mapping]:

@@ -143,6 +143,7 @@ CONTEXTS = {
     "simulate": [],
     **{f"optimizer={k}": ["mode=optimize", f"optimizer={k}"] for k in declared.OPTIMIZERS},
     "evaluator=dask": ["evaluator=dask"],
+    "calibrate": ["+experiment=paper_calibration"],
 }
 KEYS = [
     *[("simulate", *k) for k in _component_keys()],
@@ -152,6 +153,7 @@ KEYS = [
     *[("evaluator=dask", *k) for k in _settings_keys("evaluator.", declared.DaskEvaluator)],
     *[(f"optimizer={kind}", *k) for kind, cls in declared.OPTIMIZERS.items()
       for k in _settings_keys("optimizer.", cls)],
+    *[("calibrate", *k) for k in _settings_keys("calibration.", declared.Calibration)],
     *[("simulate", *k) for k in _point_keys()],
     *[("optimizer=nsga2", *k) for k in _problem_keys()],
 ]
@@ -169,9 +171,10 @@ def db(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def base_cfgs(db) -> dict:
-    """One composed config per context, on the test database; composed once (slow)."""
-    return {name: compose_cfg(f"db.url=duckdb:///{db}", *overrides)
-            for name, overrides in CONTEXTS.items()}
+    """One composed config per context, on the test database (a calibration writes its
+    options into the database's folder, never into the package); composed once (slow)."""
+    where = [f"db.url=duckdb:///{db}", f"calibration.conf_dir={db.parent}"]
+    return {name: compose_cfg(*where, *overrides) for name, overrides in CONTEXTS.items()}
 
 
 def _digest(path: Path) -> str:

@@ -485,14 +485,15 @@ def test_reference_direction_algorithms_run_a_study(tmp_path, optimizer):
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("optimizer.n_gen=0", "optimizer.n_gen: must be a whole number >= 1"),
-        ("optimizer.checkpoint_every=0", "optimizer.checkpoint_every: must be a whole number"),
+        ("optimizer.n_gen=0", r"optimizer.n_gen=0: must be an integer in \[1, 1000000\]"),
+        ("optimizer.checkpoint_every=0", "optimizer.checkpoint_every=0: must be an integer"),
+        ("optimizer=nsga3 optimizer.n_partitions=60", "39711 reference directions for 4 objectives, at most 10000"),
         ("optimizer.kind=moead", "optimizer.kind: unknown 'moead'"),
         ("evaluator.kind=cluster", "evaluator.kind: unknown 'cluster'"),
     ],
 )
 def test_bad_optimizer_settings_fail_before_a_run_is_recorded(tmp_path, override, message):
-    cfg = _cfg(tmp_path, *SMALL, override)
+    cfg = _cfg(tmp_path, *SMALL, *override.split())
     store = Store(cfg.db.url)
     with pytest.raises(ValueError, match=message):
         main(cfg, store)

@@ -127,13 +127,14 @@ def test_basic_launcher_sweep_and_sweep_report(tmp_path, capsys):
 
 
 def test_report_sweep_argument_errors(tmp_path, capsys):
-    with pytest.raises(SystemExit, match="one of run="):
+    with pytest.raises(SystemExit) as refused:
         report_main(["run=latest", "sweep=latest"])
+    assert refused.value.code == 2 and "one of run=" in capsys.readouterr().err
     db = tmp_path / "empty.duckdb"
     Store(str(db)).close()
-    assert report_main(["sweep=latest", f"db={db}"]) == 1
+    assert report_main(["sweep=latest", f"db={db}"]) == 2
     assert "no multirun sweep" in capsys.readouterr().err
-    assert report_main([f"sweep={tmp_path}", f"db={db}"]) == 1
+    assert report_main([f"sweep={tmp_path}", f"db={db}"]) == 2
     assert "no runs recorded with sweep_dir" in capsys.readouterr().err
 
 
@@ -214,7 +215,7 @@ def test_dask_worker_with_another_model_is_refused(dask_address):
 
 @needs_dask
 def test_dask_bad_config_is_one_line_error():
-    with pytest.raises(ConfigError, match=r"^evaluator.n_workers: must be an integer >= 1"):
+    with pytest.raises(ConfigError, match=r"^evaluator.n_workers=0: must be an integer in \[1, "):
         make_backend(compose_cfg("evaluator=dask", "evaluator.n_workers=0"))
     backend = make_backend(compose_cfg("evaluator=dask", "evaluator.address=tcp://127.0.0.1:9",
                                        "evaluator.timeout_s=1"))

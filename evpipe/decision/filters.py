@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import operator
 import re
 from collections.abc import Iterable
@@ -19,12 +20,13 @@ def parse_filter(text: str) -> tuple[str, str, float]:
     """(key, op, value) of one filter, or a one-line error saying the allowed form."""
     match = _FILTER.match(str(text))
     try:
-        if not match:
+        if not match or not math.isfinite(float(match[3])):
             raise ValueError
         return match[1], match[2], float(match[3])
     except ValueError:
         raise DecisionError(
-            f"decision filter {text!r}: expected '<key> <op> <number>', op one of {', '.join(OPS)}"
+            f"decision filter {text!r}: expected '<key> <op> <number>' with a finite number, op "
+            f"one of {', '.join(OPS)}"
         ) from None
 
 

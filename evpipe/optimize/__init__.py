@@ -22,11 +22,12 @@ import evpipe
 from evpipe.backends import close_backend, make_backend
 from evpipe.errors import ConfigError, StoreError
 from evpipe.evaluate import Batch, Evaluator
-from evpipe.optimize.algorithms import EVProblem, count_setting, make_algorithm
+from evpipe.optimize.algorithms import EVProblem, make_algorithm
 from evpipe.optimize.study import StudyState, load_checkpoint, run_generations
 from evpipe.optimize.summary import format_table, pareto_table
 from evpipe.problem import Problem
 from evpipe.runinfo import recorded_run
+from evpipe.settings import setting
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ def main(cfg: DictConfig, store, callback: Callable[[int], None] | None = None) 
     """Run or resume the study; `callback(generation)` is called after each generation (after
     its checkpoint, when one is due)."""
     problem = Problem.from_cfg(cfg)
-    every = count_setting(cfg.optimizer, "checkpoint_every")
+    every = setting("optimizer", cfg.optimizer, "checkpoint_every")
     fingerprint = _fingerprint(cfg, evpipe.model_hash(cfg, problem.names))
     resume = _resolve_resume(cfg, store) if cfg.get("resume") else None
     if resume:

@@ -27,13 +27,16 @@ from pymoo.operators.sampling.rnd import FloatRandomSampling
 from pymoo.util.optimum import filter_optimum
 from pymoo.util.ref_dirs import get_reference_directions
 
+from evpipe.components.base import check_value
 from evpipe.errors import ConfigError
 from evpipe.evaluate import Batch, Evaluator
 from evpipe.optimize import qmc
 from evpipe.problem import Problem
 from evpipe.registry import Registry
+from evpipe.settings import LEVELS, setting
 
 MAX_GRID_POINTS = 1_000_000
+MAX_REF_DIRS = 10_000
 
 
 class EVProblem(PymooProblem):
@@ -138,8 +141,7 @@ def grid_points(problem: Problem, levels) -> np.ndarray:
     axes = []
     for v in problem.variables:
         n = levels.get(v.name) if OmegaConf.is_dict(levels) or isinstance(levels, dict) else levels
-        if not isinstance(n, int) or isinstance(n, bool) or n < 2:
-            raise ConfigError(f"optimizer.levels: need an int >= 2 for {v.name}, got {n!r}")
+        check_value(f"optimizer.levels[{v.name}]", n, LEVELS)
         axis = np.linspace(v.low, v.high, n)
         axes.append(np.unique(np.rint(axis)) if v.type == "int" else axis)
     total = math.prod(len(a) for a in axes)
@@ -157,15 +159,16 @@ def _operators(opt: DictConfig) -> dict:
 
 
 def _ref_dirs(opt: DictConfig, n_obj: int) -> np.ndarray:
-    return get_reference_directions("das-dennis", n_obj, n_partitions=int(opt.n_partitions))
-
-
-def count_setting(opt: DictConfig, key: str, minimum: int = 1) -> int:
-    """A whole-number setting of the optimizer config, at least `minimum`."""
-    value = opt.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(f"optimizer.{key}: must be a whole number >= {minimum}, got {value!r}")
-    return value
+    """Das-Dennis reference directions; refused beyond MAX_REF_DIRS (the algorithms keep a
+    square matrix of them)."""
+    partitions = setting("optimizer", opt, "n_partitions")
+    n = math.comb(partitions + n_obj - 1, n_obj - 1)
+    if n > MAX_REF_DIRS:
+        raise ConfigError(
+            f"optimizer.n_partitions={partitions}: {n} reference directions for {n_obj} "
+            f"objectives, at most {MAX_REF_DIRS}; use fewer partitions"
+        )
+    return get_reference_directions("das-dennis", n_obj, n_partitions=partitions)
 
 
 #: optimizer.kind -> builder(opt, problem, repair) -> (algorithm, n_gen)
@@ -180,39 +183,39 @@ def make_algorithm(opt: DictConfig, problem: Problem) -> tuple[Algorithm, int]:
 
 @ALGORITHMS.register("nsga2")
 def _nsga2(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
-    algorithm = NSGA2(pop_size=count_setting(opt, "pop_size", 2), repair=repair,
+    algorithm = NSGA2(pop_size=setting("optimizer", opt, "pop_size"), repair=repair,
                       eliminate_duplicates=bool(opt.eliminate_duplicates), **_operators(opt),
                       seed=int(opt.seed))
-    return algorithm, count_setting(opt, "n_gen")
+    return algorithm, setting("optimizer", opt, "n_gen")
 
 
 @ALGORITHMS.register("nsga3")
 def _nsga3(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
     algorithm = NSGA3(ref_dirs=ref_dirs,
-                      pop_size=max(count_setting(opt, "pop_size", 2), len(ref_dirs)),
+                      pop_size=max(setting("optimizer", opt, "pop_size"), len(ref_dirs)),
                       repair=repair, eliminate_duplicates=bool(opt.eliminate_duplicates),
                       **_operators(opt), seed=int(opt.seed))
-    return algorithm, count_setting(opt, "n_gen")
+    return algorithm, setting("optimizer", opt, "n_gen")
 
 
 @ALGORITHMS.register("ctaea")
 def _ctaea(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     ref_dirs = _ref_dirs(opt, len(problem.objective_specs))
     algorithm = CTAEA(ref_dirs=ref_dirs, repair=repair, **_operators(opt), seed=int(opt.seed))
-    return algorithm, count_setting(opt, "n_gen")
+    return algorithm, setting("optimizer", opt, "n_gen")
 
 
 @ALGORITHMS.register("random")
 def _random(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
-    algorithm = RandomSearch(count_setting(opt, "pop_size", 2), repair, seed=int(opt.seed))
-    return algorithm, count_setting(opt, "n_gen")
+    algorithm = RandomSearch(setting("optimizer", opt, "pop_size"), repair, seed=int(opt.seed))
+    return algorithm, setting("optimizer", opt, "n_gen")
 
 
 @ALGORITHMS.register("grid")
 def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     points = grid_points(problem, opt.levels)
-    batch = count_setting(opt, "batch_size")
+    batch = setting("optimizer", opt, "batch_size")
     return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)
 
 
