@@ -113,7 +113,7 @@ class Mutation:
 
     prob: float = param(1.0, 0.0, 1.0, "", "probability that a child is mutated")
     eta: float = param(20.0, 0.0, 1000.0, "", "distribution index")
-    prob_var: float | None = param(None, 0.0, 1.0, "", "probability per variable (null: 1/n_var)")
+    prob_var: float | None = param(None, 0.0, 1.0, "", "probability per variable (default 1/n_var)")
     at_least_once: bool = flag(False, "mutate at least one variable")
 
 

@@ -257,3 +257,28 @@ def test_bad_input_end_to_end_exits_2_with_one_line(tmp_path, db):
         assert err.startswith("evpipe: error: ") and says in err, (name, err)
     assert _digest(db) == before
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_docs_table_names_every_declared_setting_with_its_range():
+    """docs/configuration.md lists each key of evpipe/settings.py with the range it declares."""
+    from evpipe.components.base import _bound
+    from tests.conftest import docs_page
+
+    rows = {line.split("|")[1].strip(" `"): line for line in docs_page("configuration")
+            .splitlines() if line.startswith("| `")}
+    for cls, prefix in [(declared.Run, ""), (declared.Db, "db."), (declared.Calibration,
+                        "calibration."), *[(c, "evaluator.") for c in declared.EVALUATORS.values()],
+                        *[(c, "optimizer.") for c in declared.OPTIMIZERS.values()]]:
+        for key, _, _ in _settings_keys(prefix, cls):
+            if key.endswith(".kind"):
+                continue
+            assert key in rows, key
+            meta = _meta(cls, key[len(prefix):])
+            if "low" in meta:
+                assert f"[{_bound(meta['low'])}, {_bound(meta['high'])}]" in rows[key], key
+
+
+def _meta(cls, dotted: str):
+    head, _, rest = dotted.partition(".")
+    field = {f.name: f for f in dataclasses.fields(cls)}[head]
+    return _meta(field.metadata["cls"], rest) if rest else field.metadata
