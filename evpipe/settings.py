@@ -36,8 +36,8 @@ def flag(default: bool, doc: str):
     return dataclasses.field(default=default, metadata={"kind": "flag", "doc": doc})
 
 
-def choice(default: str, allowed: tuple[str, ...], doc: str):
-    """A setting that takes one of `allowed`."""
+def choice(default: str | None, allowed: tuple[str | None, ...], doc: str):
+    """A setting that takes one of `allowed` (None: null)."""
     meta = {"kind": "choice", "allowed": tuple(allowed), "doc": doc}
     return dataclasses.field(default=default, metadata=meta)
 
@@ -68,6 +68,8 @@ class Run:
     seed: int = count(0, 0, MAX_SEED, "random seed of the optimiser and sampling")
     resume: str | None = text(None, "run_id (or latest) of an interrupted study", optional=True)
     report: bool = flag(True, "write a report at the end of a study")
+    study: str | None = text(None, "run_id (or latest) whose picks an analysis mode re-evaluates",
+                             optional=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,6 +167,16 @@ class Grid(_Optimizer):
 
 
 @dataclasses.dataclass(frozen=True)
+class SpaceFilling(_Optimizer):
+    """lhs and sobol (evpipe.optimize.qmc)."""
+
+    n_samples: int = count(1000, 2, MAX_COUNT, "points of the design (sobol: a power of 2)")
+    batch_size: int = count(500, 1, MAX_CHUNK, "points per generation")
+    optimization: str | None = choice(None, (None, "random-cd", "lloyd"),
+                                      "scipy.stats.qmc optimisation of the points")
+
+
+@dataclasses.dataclass(frozen=True)
 class Calibration:
     """The scalar settings of conf/calibration (its parameters and targets are checked by
     evpipe.calibrate against the components' ranges)."""
@@ -176,7 +188,8 @@ class Calibration:
 
 #: kind -> declared settings, for the sections selected by a `kind` key
 EVALUATORS = {"serial": SerialEvaluator, "dask": DaskEvaluator}
-OPTIMIZERS = {"nsga2": Nsga2, "nsga3": Nsga3, "ctaea": Ctaea, "random": RandomSearch, "grid": Grid}
+OPTIMIZERS = {"nsga2": Nsga2, "nsga3": Nsga3, "ctaea": Ctaea, "random": RandomSearch, "grid": Grid,
+              "lhs": SpaceFilling, "sobol": SpaceFilling}
 LEVELS = {"low": 2, "high": 1000, "unit": "", "integer": True}
 DESIGN_ID = {"low": 1, "high": 2**63 - 1, "unit": "", "integer": True}
 
@@ -200,7 +213,8 @@ def _check(key: str, value, meta: Mapping):
     if kind == "flag" and not isinstance(value, bool):
         raise ConfigError(f"{key}={value!r}: must be true or false")
     if kind == "choice" and value not in meta["allowed"]:
-        raise ConfigError(f"{key}={value!r}: must be one of {', '.join(meta['allowed'])}")
+        allowed = ", ".join("null" if a is None else a for a in meta["allowed"])
+        raise ConfigError(f"{key}={value!r}: must be one of {allowed}")
     if kind == "text" and not (value is None and meta["optional"]):
         if not isinstance(value, str) or not value.strip():
             null = " (or null)" if meta["optional"] else ""
@@ -280,7 +294,7 @@ def _container(cfg: DictConfig, key: str):
 
 
 def check_run_keys(cfg: DictConfig) -> None:
-    """The root keys (name, mode, seed, resume, report), named without a section."""
+    """The root keys (name, mode, seed, resume, report, study), named without a section."""
     for f in dataclasses.fields(Run):
         value = cfg.get(f.name)
         if "low" in f.metadata:

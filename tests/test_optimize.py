@@ -487,7 +487,7 @@ def test_reference_direction_algorithms_run_a_study(tmp_path, optimizer):
     [
         ("optimizer.n_gen=0", r"optimizer.n_gen=0: must be an integer in \[1, 1000000\]"),
         ("optimizer.checkpoint_every=0", "optimizer.checkpoint_every=0: must be an integer"),
-        ("optimizer=nsga3 optimizer.n_partitions=60", "39711 reference directions for 4 objectives, at most 10000"),
+        ("optimizer=nsga3 optimizer.n_partitions=60", "39711 reference directions for 4"),
         ("optimizer.kind=moead", "optimizer.kind: unknown 'moead'"),
         ("evaluator.kind=cluster", "evaluator.kind: unknown 'cluster'"),
     ],

@@ -223,6 +223,6 @@ def _grid(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm,
 @ALGORITHMS.register("lhs")
 def _space_filling(opt: DictConfig, problem: Problem, repair: Repair) -> tuple[Algorithm, int]:
     """A Latin hypercube or Sobol' design of experiments (evpipe.optimize.qmc)."""
-    points = qmc.points(opt, problem, count_setting(opt, "n_samples", 2))
-    batch = count_setting(opt, "batch_size")
+    points = qmc.points(opt, problem, setting("optimizer", opt, "n_samples"))
+    batch = setting("optimizer", opt, "batch_size")
     return GridSearch(points, batch, seed=int(opt.seed)), math.ceil(len(points) / batch)

@@ -13,15 +13,11 @@ from scipy.stats import qmc
 
 from evpipe.errors import ConfigError
 from evpipe.problem import Problem
-
-OPTIMIZATIONS = (None, "random-cd", "lloyd")
+from evpipe.settings import setting
 
 
 def _engine(opt: DictConfig, d: int, n: int) -> qmc.QMCEngine:
-    optimization = opt.get("optimization")
-    if optimization not in OPTIMIZATIONS:
-        raise ConfigError(f"optimizer.optimization={optimization!r}: allowed: null, random-cd, "
-                          "lloyd")
+    optimization = setting("optimizer", opt, "optimization")
     if opt.kind == "lhs":
         return qmc.LatinHypercube(d, optimization=optimization, rng=int(opt.seed))
     if n & (n - 1):
