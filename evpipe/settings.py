@@ -8,9 +8,10 @@ section (`optimizer.crossover`) is a field declared with `section`. `build_setti
 section with `build_component` (unknown keys, numeric ranges) and the non-numeric declarations,
 so every bad value gets the same one-line message naming the key, the value and what is allowed.
 
-`check_config(cfg)` validates all of them, the design points and the problem's variable bounds
-against the components' ranges. The command line calls it before it opens the database, so a
-rejected config leaves no run row behind.
+`check_config(cfg)` validates all of them and the design points; the command line calls it
+before it opens the database, so a rejected config leaves no run row behind. `setting` reads one
+checked value where it is used, and `parameter_meta` gives the declared range of a design
+variable (design points, the problem's bounds).
 """
 
 from __future__ import annotations
@@ -251,11 +252,15 @@ def setting(where: str, values: Mapping, name: str):
     kinds = {"optimizer": OPTIMIZERS, "evaluator": EVALUATORS}.get(where)
     cls = _kind(where, values, kinds) if kinds else {"calibration": Calibration}[where]
     field = {f.name: f for f in dataclasses.fields(cls)}[name]
-    value = values.get(name, field.default)
-    if "low" not in field.metadata:
-        return _check(f"{where}.{name}", value, field.metadata)
-    number = check_value(f"{where}.{name}", value, field.metadata)
-    return int(number) if field.metadata["integer"] else number
+    return _value(f"{where}.{name}", values.get(name, field.default), field.metadata)
+
+
+def _value(key: str, value, meta: Mapping):
+    """A declared value, checked: a number in its range (an int for whole numbers) or `_check`."""
+    if "low" not in meta:
+        return _check(key, value, meta)
+    number = check_value(key, value, meta)
+    return int(number) if meta["integer"] else number
 
 
 def parameter_meta(name: str) -> tuple[str, Mapping]:
@@ -296,11 +301,7 @@ def _container(cfg: DictConfig, key: str):
 def check_run_keys(cfg: DictConfig) -> None:
     """The root keys (name, mode, seed, resume, report, study), named without a section."""
     for f in dataclasses.fields(Run):
-        value = cfg.get(f.name)
-        if "low" in f.metadata:
-            check_value(f.name, value, f.metadata)
-        else:
-            _check(f.name, value, f.metadata)
+        _value(f.name, cfg.get(f.name), f.metadata)
 
 
 def check_config(cfg: DictConfig) -> None:

@@ -399,7 +399,7 @@ def test_compare_report_puts_two_studies_side_by_side(study, tmp_path, capsys):
     assert capsys.readouterr().out.strip().splitlines()[-1] == str(index)
     md = index.with_name("report.md").read_text()
     assert md.count("min_battery_mass |") == 2 and other.run_id in md
-    assert report_main([f"compare={study.run_id}", f"db={db}"]) == 1
+    assert report_main([f"compare={study.run_id}", f"db={db}"]) == 2
 
 
 # the fair problem -------------------------------------------------------------------------------
