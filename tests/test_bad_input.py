@@ -136,6 +136,7 @@ def test_a_place_evpipe_may_not_write_to_fails_at_once():
     assert "busy" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_a_file_moved_while_a_run_writes_stops_it_and_is_repaired_on_next_open(tmp_path):
     """The writer stops with one line instead of writing into a new empty file; the moved
     database still holds the run, and the next writing open marks it interrupted."""
@@ -282,6 +283,7 @@ main()
 """
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_database_write_stores_interrupted_and_exits_130(tmp_path):
     db = tmp_path / "ev.duckdb"
     script = CTRL_C_DURING_A_WRITE.format(db=db, out=tmp_path / "out")

@@ -235,6 +235,7 @@ END_TO_END = {
 }
 
 
+@pytest.mark.slow
 def test_bad_input_end_to_end_exits_2_with_one_line(tmp_path, db):
     """Every case as its own `python -m evpipe` process (run side by side), database unchanged."""
     before = _digest(db)
