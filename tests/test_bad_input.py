@@ -296,3 +296,17 @@ def test_ctrl_c_during_a_database_write_stores_interrupted_and_exits_130(tmp_pat
         [status] = store.read_sql("SELECT status FROM runs")["status"]
         assert status == "interrupted"
         assert store.designs().empty  # the interrupted batch left nothing half-written
+
+
+def test_no_scenario_and_no_performance_test_is_one_line_and_either_alone_runs(tmp_path):
+    from evpipe import app
+    from tests.conftest import compose_cfg
+
+    db = tmp_path / "ev.duckdb"
+    cfg = compose_cfg(f"db.url=duckdb:///{db}", "scenario=[]", "performance=[]")
+    with pytest.raises(EvpipeError) as err:
+        app.run(cfg)
+    assert _one_line(err.value).startswith("scenario: nothing to run")
+    assert not db.exists()
+    assert list(compose_cfg("performance=[]").scenario) == ["nedc"]
+    assert list(compose_cfg("scenario=[]").performance) == ["acceleration", "max_speed"]
