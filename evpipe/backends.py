@@ -11,10 +11,7 @@ designs (bounding peak memory) and put the chunks' results back together with `c
 
 from __future__ import annotations
 
-import signal
-import threading
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 
 import pandas as pd
 from omegaconf import DictConfig
@@ -22,6 +19,7 @@ from omegaconf import DictConfig
 import evpipe
 from evpipe.errors import ConfigError
 from evpipe.registry import Registry
+from evpipe.runinfo import deferred_interrupt
 
 STATUS_COLUMNS = ["status", "failure_reason", "battery_mass_kg"]
 Backend = Callable[[pd.DataFrame], tuple[pd.DataFrame, pd.DataFrame]]
@@ -34,27 +32,6 @@ def simulate_status(cfg: DictConfig, designs: pd.DataFrame) -> tuple[pd.DataFram
     with deferred_interrupt():
         res = evpipe.simulate(cfg, designs)
     return res.designs[STATUS_COLUMNS], res.metrics
-
-
-@contextmanager
-def deferred_interrupt() -> Iterator[None]:
-    """Hold Ctrl-C (SIGINT) until the block ends, then raise KeyboardInterrupt.
-
-    A KeyboardInterrupt raised inside numba-compiled code surfaces as a SystemError or crashes
-    the process; held back to the end of a chunk (a second at most), Ctrl-C stops a study
-    cleanly, stored as interrupted. Outside the main thread signals cannot be handled: no-op.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt
 
 
 def chunks(designs: pd.DataFrame, size: int) -> tuple[range, list[pd.DataFrame]]:

@@ -32,6 +32,7 @@ from evpipe.contract import ALIASES, INTEGER_ALIASES
 from evpipe.db.identity import CacheIndex, design_keys, key_tuples
 from evpipe.errors import ConfigError
 from evpipe.problem import Problem
+from evpipe.runinfo import deferred_interrupt
 
 log = logging.getLogger(__name__)
 
@@ -143,9 +144,10 @@ class Evaluator:
         if batch.stored:
             return batch.wide
         stored = self._store_frame(batch.wide, batch.cached_from)
-        ids = self.store.write_designs(self.run_id, stored,
-                                       _long_metrics(batch.wide[batch.metric_columns]),
-                                       generation=generation)
+        with deferred_interrupt():
+            ids = self.store.write_designs(self.run_id, stored,
+                                           _long_metrics(batch.wide[batch.metric_columns]),
+                                           generation=generation)
         if self._index is not None:
             self._index.add(batch.keys, ids, stored["status"])
         wide = batch.wide.copy()

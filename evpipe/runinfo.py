@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -87,3 +89,26 @@ def recorded_run(store, cfg: DictConfig, *, mode: str | None = None,
         log.error("run %s (%s) stored as 'failed': %s", run_id, mode, exc)
         raise
     store.finish_run(run_id, "finished")
+
+
+@contextmanager
+def deferred_interrupt() -> Iterator[None]:
+    """Hold Ctrl-C (SIGINT) until the block ends, then deliver it to the handler in place before.
+
+    A KeyboardInterrupt raised inside numba-compiled code, or inside DuckDB while it reads a
+    batch, surfaces as another error (or crashes the process); held back to the end of a
+    simulation chunk or a database write (about a second at most), Ctrl-C stops a run cleanly,
+    stored as interrupted. A process that ignores SIGINT keeps ignoring it. Outside the main
+    thread signals cannot be handled: no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        signal.raise_signal(signal.SIGINT)  # handled as if it arrived now

@@ -112,7 +112,8 @@ def test_ctrl_c_on_the_command_line_exits_130_with_the_stored_status(tmp_path):
          "optimizer.pop_size=4", f"db.url=duckdb:///{db}", "report=false",
          f"optimizer.checkpoint_dir={tmp_path}/ckpt", f"hydra.run.dir={tmp_path}/run"],
         cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as a shell starts it
     deadline = time.monotonic() + 240
     while not list(tmp_path.glob("ckpt/*.pkl")) and time.monotonic() < deadline:
         time.sleep(0.2)  # the checkpoint exists once the run is recorded
@@ -161,12 +162,21 @@ def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):
 
 
 def test_ctrl_c_inside_compiled_code_is_held_until_the_chunk_ends():
-    from evpipe.backends import deferred_interrupt
+    from evpipe.runinfo import deferred_interrupt
 
     done = []
-    with pytest.raises(KeyboardInterrupt):
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with deferred_interrupt():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                done.append("the block ran to its end")
+        assert done and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a process that ignores Ctrl-C
         with deferred_interrupt():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
-            done.append("the block ran to its end")
-    assert done and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)

@@ -30,6 +30,7 @@ from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
 from evpipe.progress import study_line
+from evpipe.runinfo import deferred_interrupt
 
 log = logging.getLogger(__name__)
 
@@ -134,7 +135,7 @@ class StudyRecorder(Callback):
 
     def notify(self, algorithm: Algorithm) -> None:
         generation = int(algorithm.n_iter)
-        with self.store.session():
+        with deferred_interrupt(), self.store.session():
             wide = self.evaluator.write(algorithm.problem.last, generation)
             hv = _account(self.state, self.problem, generation, wide)
             if generation not in self.stored_stats:
