@@ -31,6 +31,7 @@ from evpipe.errors import ConfigError
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
 from evpipe.progress import study_line
+from evpipe.runinfo import deferred_interrupt
 
 log = logging.getLogger(__name__)
 
@@ -150,7 +151,7 @@ class StudyRecorder(Callback):
 
     def notify(self, algorithm: Algorithm) -> None:
         generation = int(algorithm.n_iter)
-        with self.store.session():
+        with deferred_interrupt(), self.store.session():
             wide = self.evaluator.write(algorithm.problem.last, generation)
             hv = _account(self.state, self.problem, generation, wide)
             if generation not in self.stored_stats:
