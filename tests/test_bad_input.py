@@ -265,17 +265,19 @@ def test_resume_from_a_damaged_checkpoint_is_refused_and_the_run_left_as_it_was(
 
 
 CTRL_C_DURING_A_WRITE = """
-import os, signal, sys, threading
+import os, signal, sys, threading, time
 from evpipe.db.store import Store
 from evpipe.app import main
 
 write = Store.write_designs
 
-def slow_write(self, *args, **kwargs):  # Ctrl-C lands inside a database statement
-    threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+def slow_write(self, run_id, designs_wide, *args, **kwargs):  # Ctrl-C lands inside the write
+    print(len(designs_wide), flush=True)
+    threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)).start()
     with self.db.begin() as conn:
-        conn.exec_driver_sql("SELECT count(*) FROM range(100000000000) a")
-    return write(self, *args, **kwargs)
+        conn.exec_driver_sql("SELECT 1")
+        time.sleep(1.0)
+    return write(self, run_id, designs_wide, *args, **kwargs)
 
 Store.write_designs = slow_write
 sys.argv = ["evpipe", "db.url=duckdb:///{db}", "hydra.run.dir={out}"]
@@ -285,6 +287,8 @@ main()
 
 @pytest.mark.slow
 def test_ctrl_c_during_a_database_write_stores_interrupted_and_exits_130(tmp_path):
+    """Ctrl-C is held over the batch's write: the batch is stored whole, then the run stops,
+    stored as interrupted."""
     db = tmp_path / "ev.duckdb"
     script = CTRL_C_DURING_A_WRITE.format(db=db, out=tmp_path / "out")
     env = dict(os.environ, PYTHONPATH=str(HERE.parent))
@@ -292,10 +296,15 @@ def test_ctrl_c_during_a_database_write_stores_interrupted_and_exits_130(tmp_pat
                           env=env, cwd=tmp_path, timeout=300)
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "evpipe: interrupted" in done.stderr
+    batch_size = int(done.stdout.split()[0])
     with Store(str(db), read_only=True) as store:
         [status] = store.read_sql("SELECT status FROM runs")["status"]
         assert status == "interrupted"
-        assert store.designs().empty  # the interrupted batch left nothing half-written
+        designs = store.designs()
+        assert len(designs) == batch_size  # the batch in the write was stored whole
+        per_design = store.read_sql("SELECT design_id, count(*) AS n FROM metrics GROUP BY 1")
+        assert set(per_design["design_id"]) == set(designs["design_id"])
+        assert per_design["n"].nunique() == 1
 
 
 def test_no_scenario_and_no_performance_test_is_one_line_and_either_alone_runs(tmp_path):
