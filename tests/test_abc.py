@@ -12,7 +12,7 @@ import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.scenarios import cycles
 from evpipe.sim import abc
-from evpipe.sim.kernel import ENERGY_TERMS, OUTPUTS, PARAMS
+from evpipe.sim.layout import ENERGY_TERMS, OUTPUTS, PARAMS, P
 from tests.conftest import compose_cfg
 
 DEFAULT = {"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}
@@ -127,11 +127,12 @@ def test_phase_amplitude_inverts_the_phasor_power(torque_nm, wm):
 
 def test_substeps_follow_period_and_time_constant():
     p = np.zeros((1, len(PARAMS)))
-    p[0, [abc.POLES, abc.WMAX, abc.R_PH, abc.L_PH, abc.M_PH]] = 4, 726.0, 0.1, 4e-5, 1e-5
+    p[0, [P.motor_pole_pairs, P.motor_speed_max_rad_s, P.motor_resistance_ohm, P.motor_inductance_h,
+          P.motor_mutual_inductance_h]] = 4, 726.0, 0.1, 4e-5, 1e-5
     period_s = 2 * np.pi / (4 * 726.0)
     h = 0.1 / abc.substeps(p, 0.1)[0]
     assert h <= period_s / abc.SUBSTEPS_PER_PERIOD and h <= 3e-4 / abc.SUBSTEPS_PER_TAU
-    p[0, abc.R_PH] = 10.0  # tau = 3 us now sets the step
+    p[0, P.motor_resistance_ohm] = 10.0  # tau = 3 us now sets the step
     assert 0.1 / abc.substeps(p, 0.1)[0] <= 3e-6 / abc.SUBSTEPS_PER_TAU
 
 

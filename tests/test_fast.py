@@ -9,7 +9,7 @@ import pytest
 import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.sim import api, fast
-from evpipe.sim import kernel as K
+from evpipe.sim.layout import P
 from evpipe.sim.params import param_matrix
 from tests.conftest import compose_cfg
 
@@ -56,8 +56,9 @@ def _nedc_codes(designs):
     nedc = next(s for s in scens if s.name == "nedc")
     soc_pts, ocv_pts = model.ocv_table
     params = param_matrix(model, designs)
-    mass = params[0, K.M_KG]
-    m_eff = mass + params[:, K.J_ROT] * (params[:, K.RG] / params[:, K.RW]) ** 2
+    mass = params[0, P.vehicle_mass_kg]
+    k_g = params[:, P.transmission_gear_ratio] / params[:, P.transmission_wheel_radius_m]
+    m_eff = mass + params[:, P.motor_inertia_kg_m2] * k_g ** 2
     assert np.all(m_eff <= 1.2 * mass)  # one node pair spans every moving mass
     _, codes = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s, 0.0, 0.0,
                                 soc_pts, ocv_pts, mass, 1.2 * mass)

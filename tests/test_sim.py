@@ -10,7 +10,7 @@ import evpipe
 from evpipe.components.battery import ocv_slopes
 from evpipe.scenarios import cycles
 from evpipe.sim import kernel as K
-from evpipe.sim.kernel import ENERGY_TERMS
+from evpipe.sim.layout import ENERGY_TERMS
 from evpipe.sim.params import param_matrix
 from tests.conftest import compose_cfg
 
@@ -118,9 +118,9 @@ def test_a_finished_design_stays_out_of_the_closed_form_pass():
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
     S = np.zeros(len(K.LANE_VARS) * K.W)
     K._load(S, 0, params[0], model.motor_kind, 0.0, 0.0, soc_pts, ocv_pts, ocv_k)
-    S[K.CALM] = 10 * K.STEADY_STEPS  # settled at standstill on a zero tail...
+    S[K.L.calm] = 10 * K.STEADY_STEPS  # settled at standstill on a zero tail...
     for live, expected in ((1.0, (1, 0, 1)), (0.0, (0, 1, 0))):  # ... deferred while live
-        S[K.LIVE] = live
+        S[K.L.live] = live
         counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.1, 10.0, 0, 10)
         assert counts == expected  # (live, inert, off)
 

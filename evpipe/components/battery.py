@@ -47,21 +47,36 @@ def open_circuit_v(soc, n_series, soc_points, ocv_v, slopes, j):
         return n_series * ocv_v[0]
     if soc >= soc_points[-1]:
         return n_series * ocv_v[-1]
-    return n_series * (slopes[j] * (soc - soc_points[j]) + ocv_v[j])
+    return segment_ocv_v(soc, n_series, slopes[j], soc_points[j], ocv_v[j])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def segment_ocv_v(soc, n_series, slope, soc_start, ocv_start):
+    """Pack open-circuit voltage on one linear segment of the cell table [V]."""
+    return n_series * (slope * (soc - soc_start) + ocv_start)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def soc_after(soc, current_a, dt_s, inv_capacity_as):
+    """State of charge after drawing current_a for dt_s (coulomb counting, eq. 1)."""
+    return soc - current_a * dt_s * inv_capacity_as
 
 
 #: A pack's constants, reciprocals included, built once (`pack_consts`).
-PackConsts = namedtuple("PackConsts", "r_pack inv_r_pack inv_2r i_dis_max v_min i_chg_max v_max")
+PackConsts = namedtuple(
+    "PackConsts", "r_pack inv_r_pack inv_2r i_dis_max v_min i_chg_max v_max inv_capacity_as")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def pack_consts(n_series, n_parallel, r_cell_ohm, i_cell_max_a, i_cell_chg_a, v_cell_min_v,
-                v_cell_max_v):
-    """The `PackConsts` of Ns x Np cells: resistance, current and voltage limits of the pack."""
+                v_cell_max_v, capacity_ah):
+    """The `PackConsts` of Ns x Np cells: resistance, current and voltage limits and the
+    reciprocal of the charge capacity of the pack."""
     r_pack = n_series * r_cell_ohm / n_parallel
     inv_r = 1.0 / r_pack if r_pack > 0.0 else 0.0
     return PackConsts(r_pack, inv_r, 0.5 * inv_r, n_parallel * i_cell_max_a,
-                      n_series * v_cell_min_v, n_parallel * i_cell_chg_a, n_series * v_cell_max_v)
+                      n_series * v_cell_min_v, n_parallel * i_cell_chg_a, n_series * v_cell_max_v,
+                      1.0 / (capacity_ah * 3600.0 * n_parallel))
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -17,9 +17,7 @@ class Inverter:
     )
 
 
-@njit(cache=True, error_model="numpy")
-def battery_power_w(motor_power_w, efficiency):
+@njit(cache=True, error_model="numpy", inline="always")
+def battery_power_w(motor_power_w, efficiency, inv_efficiency):
     """Battery-side power for a motor-side power: losses both ways (eq. 2 read as nu < 1)."""
-    if motor_power_w >= 0.0:
-        return motor_power_w / efficiency
-    return motor_power_w * efficiency
+    return motor_power_w * (inv_efficiency if motor_power_w >= 0.0 else efficiency)

@@ -157,3 +157,9 @@ def regen_torque_max_nm(m, wm, p_elec_chg_max_w):
         if z2 > 0.0:
             t = min(t, 0.375 * m.r * m.emf * m.emf * wm * inv_z2)
     return max(t, 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def electrical_power_w(m, torque_nm, speed_rad_s):
+    """Motor-side electrical power: shaft power plus copper loss k T^2 [W]."""
+    return torque_nm * speed_rad_s + m.k * torque_nm * torque_nm

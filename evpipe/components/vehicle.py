@@ -20,11 +20,52 @@ class Vehicle:
     gravity_mps2: float = param(9.81, 9.0, 10.5, "m/s2", "gravitational acceleration g")
 
 
-@njit(cache=True, error_model="numpy")
-def road_load_n(speed_mps, mass_kg, crr, grade_rad, rho, area_m2, cd, g):
-    """Rolling, grade and aerodynamic resistance M g (Crr cos a + sin a) + rho A Cd v^2 / 2 [N]."""
-    return (
-        mass_kg * g * (crr * math.cos(grade_rad) + math.sin(grade_rad))
-        + 0.5 * rho * area_m2 * cd * speed_mps * speed_mps
-    )
+@njit(cache=True, error_model="numpy", inline="always")
+def moving_mass_kg(mass_kg, inertia_kg_m2, ratio_per_m):
+    """Mass the tractive force accelerates: the car plus the rotor's inertia seen at the wheel."""
+    return mass_kg + inertia_kg_m2 * ratio_per_m * ratio_per_m
 
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rolling_load_n(mass_kg, crr, grade_rad, g):
+    """Rolling resistance M g Crr cos a [N]."""
+    return mass_kg * g * crr * math.cos(grade_rad)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def grade_load_n(mass_kg, grade_rad, g):
+    """Grade resistance M g sin a [N]."""
+    return mass_kg * g * math.sin(grade_rad)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def static_load_n(mass_kg, crr, grade_rad, g):
+    """The speed-independent road load M g (Crr cos a + sin a) [N]."""
+    return mass_kg * g * (crr * math.cos(grade_rad) + math.sin(grade_rad))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def aero_coeff_kg_m(rho, area_m2, cd):
+    """rho A Cd / 2: aerodynamic drag per speed squared [N s2/m2]."""
+    return 0.5 * rho * area_m2 * cd
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def road_load_n(speed_mps, static_n, aero_kg_m):
+    """Rolling, grade and aerodynamic resistance M g (Crr cos a + sin a) + rho A Cd v^2 / 2 [N],
+    from its static part (`static_load_n`) and aerodynamic coefficient (`aero_coeff_kg_m`)."""
+    return static_n + aero_kg_m * speed_mps * speed_mps
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def speed_after_mps(speed_mps, dt_s, force_n, inv_mass_kg):
+    """Speed after dt under a net force (explicit Euler); brakes and static friction hold the car
+    at standstill instead of reversing it. NaN stays NaN (the failure check sees it)."""
+    v_new = speed_mps + dt_s * force_n * inv_mass_kg
+    return 0.0 if v_new < 0.0 else v_new
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def kinetic_energy_j(mass_kg, speed_mps):
+    """Kinetic energy of the moving mass [J]."""
+    return 0.5 * mass_kg * speed_mps * speed_mps

@@ -10,12 +10,12 @@ Per phase k = 0, 1, 2 (angle theta_k = theta - 2 pi k / 3):
 The paper writes sin(we * time): that is the angle only while we is constant; during any
 acceleration it is wrong (its phase runs away by t dwe), so the angle is integrated instead.
 
-Everything around the motor is the forward kernel's: the same vehicle, battery, inverter,
-controller (PID at the outer dt, same anti-windup and braking split), the same envelope (the
-pmsm_phasor limits) and the same energy accounts, OUTPUTS and TRACES. Inside each outer step the
-motor runs on an electrical sub-step h; at every sub-step the controller's torque demand is
-turned into the phase amplitude V that gives it in steady state (the inverse of the phasor
-reading), then the currents evolve in time and the torque C they produce drives the car.
+Everything around the motor is the forward kernel's (`evpipe/sim/step.py`): the same vehicle,
+battery, inverter, controller (PID at the outer dt, same anti-windup and braking split), the same
+envelope (the pmsm_phasor limits) and the same energy accounts, OUTPUTS and TRACES. Inside each
+outer step the motor runs on an electrical sub-step h; at every sub-step the controller's torque
+demand is turned into the phase amplitude V that gives it in steady state (the inverse of the
+phasor reading), then the currents evolve in time and the torque C they produce drives the car.
 The currents are advanced by the trapezoidal rule in their modal form (the differential modes
 see L - M, the zero-sequence mode L + 2 M), which is stable for any h; h is a fraction of the
 electrical period at wmax and of the time constant (L - M) / R (`SUBSTEPS_PER_PERIOD`,
@@ -32,74 +32,35 @@ import numpy as np
 from numba import njit, prange
 
 from evpipe.components.base import ConfigError
-from evpipe.components.battery import current_for_power_a
+from evpipe.components.battery import current_for_power_a, soc_after
+from evpipe.components.controller import (
+    braking_saturated,
+    demand_mps2,
+    drive_saturated,
+    integrated,
+    inv_fade_speed,
+    regen_fade,
+)
 from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import MOTOR_KINDS, drive_torque_max_nm, regen_torque_max_nm
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
-
-# The forward kernel's column layout (parameters, outputs, traces, failure codes): one
-# definition; numba's cache is keyed by the whole physics source (evpipe/_source.py).
-from evpipe.sim.kernel import (
-    B_VISC,
-    BRAKE_MAX,
-    CAP_AH,
-    CMAX,
-    CRR,
-    EMF,
-    ETA_G,
-    ETA_INV,
+from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
+from evpipe.sim.layout import OUTPUTS, TRACES, O, P, T
+from evpipe.sim.step import (
     FAIL_POWER,
-    J_ROT,
-    KD,
-    KI,
-    KP,
-    L_PH,
-    M_KG,
-    M_PH,
-    MOD_MAX,
-    NP,
-    NS,
-    O_DIST,
-    O_EAERO,
-    O_EBRAKE,
-    O_ECHEM,
-    O_ECU,
-    O_EGEAR,
-    O_EGRADE,
-    O_EINT,
-    O_EINV,
-    O_EROLL,
-    O_ETERM,
-    O_EVISC,
-    O_EWPOS,
-    O_KE0,
-    O_KE1,
-    O_MAXERR,
-    O_NERR,
-    O_PPEAK,
-    O_SOC,
-    O_SSE,
-    O_T100,
-    O_V10,
-    O_VMAXR,
-    O_VTERM,
-    OUTPUTS,
-    PMAX,
-    POLES,
-    R_PH,
-    RG,
-    RW,
-    SOC0,
-    TRACES,
-    V_REGEN,
-    WMAX,
-    G,
+    FLOWS,
+    add_flows,
     charge_power_max_w,
     drive_power_max_w,
+    flows_to_outputs,
+    gear_of,
+    loads_of,
     motor_of,
+    moving_mass_of,
     pack_of,
-    road_load_of,
+    split_torque_nm,
     state_failure,
+    step_flows_w,
     terminal_speed_mps,
 )
 
@@ -114,7 +75,7 @@ _SIN120 = math.sqrt(3.0) / 2.0
 _TWO_PI = 2.0 * math.pi
 
 
-_KMH_100 = 100.0 / 3.6
+_KMH_100 = 100.0 / 3.6  # the forward kernel's t_0-100 speed
 
 
 @njit(cache=True)
@@ -148,9 +109,8 @@ def _phase_sines(theta):
 @njit(cache=True)
 def _battery_limits_w(p, voc):
     """Largest motor-side drive and charge powers the battery allows at OCV voc [W]."""
-    pc = pack_of(p)
-    return (drive_power_max_w(pc, p[ETA_INV], voc),
-            charge_power_max_w(pc, 1.0 / p[ETA_INV], voc))
+    pc, eta_inv = pack_of(p), p[P.inverter_efficiency]
+    return drive_power_max_w(pc, eta_inv, voc), charge_power_max_w(pc, 1.0 / eta_inv, voc)
 
 
 @njit(cache=True)
@@ -161,7 +121,7 @@ def _drive_max(p, wm, v_avail, p_drive_w):
 @njit(cache=True)
 def _regen_max(p, wm, v, p_charge_w):
     """Regeneration envelope of the phasor reading (incl. the deepest its equations allow)."""
-    fade = min(v / p[V_REGEN], 1.0) if p[V_REGEN] > 0.0 else 1.0
+    fade = regen_fade(v, inv_fade_speed(p[P.controller_regen_min_speed_mps]))
     return fade * regen_torque_max_nm(motor_of(p, KIND_PHASOR), wm, p_charge_w)
 
 
@@ -169,44 +129,46 @@ def _regen_max(p, wm, v, p_charge_w):
 def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, out, trace,
                   stride):
     """Advance one design over the reference trace; fill `out` (and `trace`); return a code."""
-    k_g = p[RG] / p[RW]
-    m_eff = p[M_KG] + p[J_ROT] * k_g * k_g
-    cap_as = p[CAP_AH] * 3600.0 * p[NP]
-    pack = pack_of(p)
-    r_pack = pack.r_pack
-    roll_n = p[M_KG] * p[G] * p[CRR] * math.cos(grade)
-    grade_n = p[M_KG] * p[G] * math.sin(grade)
-    r, emf, poles, b_visc = p[R_PH], p[EMF], p[POLES], p[B_VISC]
-    l_diff = p[L_PH] - p[M_PH]
+    gc, pack, m_eff = gear_of(p), pack_of(p), moving_mass_of(p)
+    k_g, r_pack, inv_m_eff = gc.k_g, pack.r_pack, 1.0 / m_eff
+    f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
+    r, emf, poles = p[P.motor_resistance_ohm], p[P.motor_emf_nm_per_a], p[P.motor_pole_pairs]
+    b_visc, eta_inv = p[P.motor_viscous_nm_s_per_rad], p[P.inverter_efficiency]
+    kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
+    brake_max, inv_dt = p[P.controller_brake_decel_max_mps2], 1.0 / dt
+    l_self, l_mutual = p[P.motor_inductance_h], p[P.motor_mutual_inductance_h]
+    l_diff = l_self - l_mutual
     h = dt / nsub
+    inv_h = 1.0 / h
     a_d, b_d = _trapezoid(l_diff, r, h)
-    a_0, b_0 = _trapezoid(p[L_PH] + 2.0 * p[M_PH], r, h)
-    v, soc, integ, e_prev = v0, p[SOC0], 0.0, ref[0] - v0
+    a_0, b_0 = _trapezoid(l_self + 2.0 * l_mutual, r, h)
+    v, soc, integ, e_prev = v0, p[P.battery_soc_init], 0.0, ref[0] - v0
     theta, ia, ib, ic = 0.0, 0.0, 0.0, 0.0
     s0, s1, s2 = _phase_sines(theta)
     out[:] = 0.0
-    out[O_KE0] = 0.5 * m_eff * v0 * v0
-    out[O_V10] = math.nan
-    out[O_T100] = math.nan
-    out[O_VMAXR] = v0
+    acc = np.zeros(len(FLOWS))
+    out[O.ke_start_j] = kinetic_energy_j(m_eff, v0)
+    out[O.v10_mps] = math.nan
+    out[O.t_100kmh_s] = math.nan
+    out[O.v_max_reached_mps] = v0
     n = ref.shape[0] - 1
     code = 0
-    voc = p[NS] * np.interp(soc, soc_pts, ocv_pts)  # the cell table, as battery.open_circuit_v
+    ns = p[P.battery_n_series]
+    voc = ns * np.interp(soc, soc_pts, ocv_pts)  # the cell table, as battery.open_circuit_v
     for k in range(n):
-        voc = p[NS] * np.interp(soc, soc_pts, ocv_pts)
+        voc = ns * np.interp(soc, soc_pts, ocv_pts)
         p_drive, p_charge = _battery_limits_w(p, voc)
-        v_avail = p[MOD_MAX] * voc / 2.0
+        v_avail = p[P.inverter_modulation_max] * voc / 2.0
         wm0 = k_g * v
         err = ref[k] - v
         f_dem = 0.0
         if not full_demand:  # the forward kernel's PID, anti-windup and braking demand
-            a_cmd = max(p[KP] * err + p[KI] * integ + p[KD] * (err - e_prev) / dt, -p[BRAKE_MAX])
+            a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
             f_dem = m_eff * a_cmd
-            t_req = shaft_torque_nm(f_dem, k_g, p[ETA_G]) + b_visc * wm0
-            saturated_hi = err > 0.0 and t_req > _drive_max(p, wm0, v_avail, p_drive)
-            saturated_lo = a_cmd <= -p[BRAKE_MAX] and err < 0.0
-            if not (saturated_hi or saturated_lo):
-                integ += err * dt
+            t_req = shaft_torque_nm(gc, f_dem) + b_visc * wm0
+            saturated = (drive_saturated(t_req, _drive_max(p, wm0, v_avail, p_drive), err)
+                         or braking_saturated(a_cmd, brake_max, err))
+            integ = integrated(integ, err, dt, saturated)
         e_prev = err
         sum_p, sum_i, sum_t = 0.0, 0.0, 0.0
         v_step0 = v
@@ -216,26 +178,22 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             if full_demand:
                 t_dem = _drive_max(p, wm, v_avail, p_drive)
             else:
-                t_req = shaft_torque_nm(f_dem, k_g, p[ETA_G]) + drag_nm
-                if t_req >= 0.0:
-                    t_dem = min(t_req, _drive_max(p, wm, v_avail, p_drive))
-                else:
-                    t_dem = max(t_req, -_regen_max(p, wm, v, p_charge))
+                t_dem = split_torque_nm(shaft_torque_nm(gc, f_dem) + drag_nm,
+                                        _drive_max(p, wm, v_avail, p_drive),
+                                        _regen_max(p, wm, v, p_charge))
             x = poles * wm * l_diff
             vph = phase_amplitude_v(t_dem, wm, emf, r, r * r + x * x, v_avail)
             pe = vph * (s0 * ia + s1 * ib + s2 * ic)  # eq. (12), v . i
             t_em = t_dem
             if wm > _W_EPS:
-                t_em = min(min(p[PMAX], pe) / wm, p[CMAX])
-            f_motor = wheel_force_n(t_em - drag_nm, k_g, p[ETA_G])
+                t_em = min(min(p[P.motor_power_max_w], pe) / wm, p[P.motor_torque_max_nm])
+            f_motor = wheel_force_n(gc, t_em - drag_nm)
             f_fb = 0.0
             if not full_demand:
-                f_fb = min(f_dem - wheel_force_n(t_dem - drag_nm, k_g, p[ETA_G]), 0.0)
-            f_res = road_load_of(p, v, grade)
-            v_new = max(v + h * (f_motor + f_fb - f_res) / m_eff, 0.0)
-            f_other = m_eff * (v_new - v) / h - f_motor  # = f_fb - f_res as actually applied
-            v_mid = 0.5 * (v + v_new)
-            wm_mid = k_g * v_mid
+                f_fb = min(f_dem - wheel_force_n(gc, t_dem - drag_nm), 0.0)
+            f_res = road_load_n(v, f_static, aero_k)
+            v_new = speed_after_mps(v, h, f_motor + f_fb - f_res, inv_m_eff)
+            wm_mid = k_g * (0.5 * (v + v_new))
             # Electrical angle and currents over the sub-step (inverter voltage held, EMF moving).
             theta += poles * wm_mid * h
             if theta > _TWO_PI:
@@ -251,65 +209,54 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             ib = a_d * (ib - i_m) + b_d * (ub0 + ub1 - u_m) + i_m_new
             ic = a_d * (ic - i_m) + b_d * (uc0 + uc1 - u_m) + i_m_new
             s0, s1, s2 = n0, n1, n2
-            # Battery and energy accounts, as in the forward kernel.
-            p_term = battery_power_w(pe, p[ETA_INV])
+            # Battery and energy accounts, as in the forward kernel (pe is the motor's power).
+            p_term = battery_power_w(pe, eta_inv, 1.0 / eta_inv)
             current = current_for_power_a(pack, p_term, voc)
             if not math.isfinite(current):
                 code = FAIL_POWER
                 break
-            soc -= current * h / cap_as
-            p_shaft = (t_em - drag_nm) * wm_mid
-            p_wheel = f_motor * v_mid
-            out[O_ECHEM] += voc * current * h
-            out[O_EINT] += current * current * r_pack * h
-            out[O_ETERM] += p_term * h
-            out[O_EINV] += (p_term - pe) * h
-            out[O_ECU] += (pe - t_em * wm_mid) * h
-            out[O_EVISC] += drag_nm * wm_mid * h
-            out[O_EGEAR] += (p_shaft - p_wheel) * h
-            out[O_EWPOS] += max(p_wheel, 0.0) * h
-            out[O_EROLL] += roll_n * v_mid * h
-            out[O_EAERO] += (f_res - roll_n - grade_n) * v_mid * h
-            out[O_EGRADE] += grade_n * v_mid * h
-            out[O_EBRAKE] += -(f_other + f_res) * v_mid * h
-            out[O_DIST] += v_mid * h
+            soc = soc_after(soc, current, h, pack.inv_capacity_as)
+            flows = step_flows_w(voc, current, r_pack, p_term, pe, t_em, drag_nm, f_motor,
+                                 wm_mid, v, v_new, inv_h, m_eff, roll_n, grade_n, f_res)
+            add_flows(acc, 0, 1, flows, h, True)
             sum_p += p_term
             sum_i += current
             sum_t += t_em
             t0 = k * dt + j * h
             if t0 < 10.0 <= t0 + h:
-                out[O_V10] = v + (v_new - v) * (10.0 - t0) / h
-            if math.isnan(out[O_T100]) and v < _KMH_100 <= v_new:
-                out[O_T100] = t0 + h * (_KMH_100 - v) / (v_new - v)
+                out[O.v10_mps] = v + (v_new - v) * (10.0 - t0) / h
+            if math.isnan(out[O.t_100kmh_s]) and v < _KMH_100 <= v_new:
+                out[O.t_100kmh_s] = t0 + h * (_KMH_100 - v) / (v_new - v)
             v = v_new
-            out[O_VMAXR] = max(out[O_VMAXR], v)
+            out[O.v_max_reached_mps] = max(out[O.v_max_reached_mps], v)
             code = state_failure(v, soc)
             if code:
                 break
         # Step values: the peak is taken on step means, like the forward kernel's per-step power.
-        out[O_PPEAK] = max(out[O_PPEAK], sum_p / nsub)
-        out[O_MAXERR] = max(out[O_MAXERR], abs(err))
-        out[O_SSE] += err * err
-        out[O_NERR] += 1.0
+        out[O.p_terminal_peak_w] = max(out[O.p_terminal_peak_w], sum_p / nsub)
+        out[O.max_abs_error_mps] = max(out[O.max_abs_error_mps], abs(err))
+        out[O.sum_sq_error] += err * err
+        out[O.n_error] += 1.0
         if trace.shape[0] > 0 and k % stride == 0:
             row = k // stride
-            trace[row, 0] = ref[k]
-            trace[row, 1] = v_step0
-            trace[row, 2] = soc
-            trace[row, 3] = sum_i / nsub
-            trace[row, 4] = sum_p / nsub
-            trace[row, 5] = sum_t / nsub
-            trace[row, 6] = wm0
+            trace[row, T.speed_ref_mps] = ref[k]
+            trace[row, T.speed_mps] = v_step0
+            trace[row, T.soc] = soc
+            trace[row, T.current_a] = sum_i / nsub
+            trace[row, T.power_w] = sum_p / nsub
+            trace[row, T.torque_nm] = sum_t / nsub
+            trace[row, T.motor_speed_rad_s] = wm0
         if code != 0:
             break
+    flows_to_outputs(acc, 0, 1, out)
     err = ref[n] - v
-    out[O_MAXERR] = max(out[O_MAXERR], abs(err))
-    out[O_SSE] += err * err
-    out[O_NERR] += 1.0
-    out[O_SOC] = soc
-    out[O_KE1] = 0.5 * m_eff * v * v
+    out[O.max_abs_error_mps] = max(out[O.max_abs_error_mps], abs(err))
+    out[O.sum_sq_error] += err * err
+    out[O.n_error] += 1.0
+    out[O.soc_end] = soc
+    out[O.ke_end_j] = kinetic_energy_j(m_eff, v)
     if full_demand:
-        out[O_VTERM] = terminal_speed_mps(p, KIND_PHASOR, voc, grade)
+        out[O.v_terminal_mps] = terminal_speed_mps(p, KIND_PHASOR, voc, grade)
     return code
 
 
@@ -330,22 +277,24 @@ def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_tr
 def substeps(params: np.ndarray, dt: float, per_period: float = SUBSTEPS_PER_PERIOD,
              per_tau: float = SUBSTEPS_PER_TAU) -> np.ndarray:
     """Electrical sub-steps per outer step for each design (rows in the kernel's PARAMS order)."""
-    period_s = 2.0 * np.pi / (params[:, POLES] * params[:, WMAX])
-    l_diff = params[:, L_PH] - params[:, M_PH]
+    poles, wmax = params[:, P.motor_pole_pairs], params[:, P.motor_speed_max_rad_s]
+    period_s = 2.0 * np.pi / (poles * wmax)
+    l_diff = params[:, P.motor_inductance_h] - params[:, P.motor_mutual_inductance_h]
+    r = params[:, P.motor_resistance_ohm]
     with np.errstate(divide="ignore"):
-        tau_s = np.where(params[:, R_PH] > 0.0, l_diff / params[:, R_PH], np.inf)
+        tau_s = np.where(r > 0.0, l_diff / r, np.inf)
     h = np.minimum(period_s / per_period, tau_s / per_tau)
     return np.ceil(dt / h - 1e-9).astype(np.int64)
 
 
 def check_params(params: np.ndarray) -> None:
     """pmsm_abc integrates L - M di/dt: the effective inductance must be positive."""
-    l_diff = params[:, L_PH] - params[:, M_PH]
-    bad = np.flatnonzero(l_diff <= 0.0)
+    l_self, l_mutual = params[:, P.motor_inductance_h], params[:, P.motor_mutual_inductance_h]
+    bad = np.flatnonzero(l_self - l_mutual <= 0.0)
     if bad.size:
         raise ConfigError(
-            f"motor.mutual_inductance_h={params[bad[0], M_PH]:g}: pmsm_abc needs it below "
-            f"motor.inductance_h={params[bad[0], L_PH]:g} (L - M > 0 is the phase inductance)")
+            f"motor.mutual_inductance_h={l_mutual[bad[0]]:g}: pmsm_abc needs it below "
+            f"motor.inductance_h={l_self[bad[0]]:g} (L - M > 0 is the phase inductance)")
 
 
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,

@@ -18,12 +18,14 @@ from evpipe.scenarios import spec as scenario_spec
 from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
 from evpipe.sim import fast
 from evpipe.sim import kernel as K
+from evpipe.sim.layout import OUTPUTS, TRACES, P
 from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
+from evpipe.sim.step import FAIL_DEPLETED, FAIL_NONFINITE, FAIL_POWER
 
 FAIL_REASONS = {
-    K.FAIL_NONFINITE: "simulation diverged (non-finite speed or state of charge)",
-    K.FAIL_DEPLETED: "battery depleted (state of charge reached 0)",
-    K.FAIL_POWER: "battery cannot deliver the demanded power (beyond its maximum power point)",
+    FAIL_NONFINITE: "simulation diverged (non-finite speed or state of charge)",
+    FAIL_DEPLETED: "battery depleted (state of charge reached 0)",
+    FAIL_POWER: "battery cannot deliver the demanded power (beyond its maximum power point)",
 }
 _SIM_SECTIONS = ("vehicle", "cell", "battery", "inverter", "motor", "transmission", "controller",
                  "scenario", "performance", "sim")
@@ -138,7 +140,8 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
             trace_frames.append(_traces(scen, tr, stride))
     table = designs.copy()
     table.insert(0, "label", names)
-    table["battery_mass_kg"] = (params[:, K.NS] * params[:, K.NP] * params[:, K.CELL_KG])
+    table["battery_mass_kg"] = (params[:, P.battery_n_series] * params[:, P.battery_n_parallel]
+                                * params[:, P.cell_mass_kg])
     table["status"] = np.where(codes == 0, "ok", "failed")
     table["failure_reason"] = reasons
     metrics = pd.concat(metric_frames, ignore_index=True)
@@ -159,7 +162,7 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
 
 def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) -> pd.DataFrame:
     """Kernel outputs -> the output contract's metrics for one scenario (km/h, kW at the edge)."""
-    o = {name: out[:, i] for i, name in enumerate(K.OUTPUTS)}
+    o = {name: out[:, i] for i, name in enumerate(OUTPUTS)}
     dist_km = o["distance_m"] / 1000.0
     with np.errstate(divide="ignore", invalid="ignore"):
         per_km = np.where(dist_km > 0, 1.0 / dist_km, np.nan) / 3600.0
@@ -168,7 +171,7 @@ def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) 
         "max_speed_error_kmh": o["max_abs_error_mps"] * 3.6,
         "rms_speed_error_kmh": np.sqrt(o["sum_sq_error"] / o["n_error"]) * 3.6,
         "soc_end": o["soc_end"],
-        "soc_drop": params[:, K.SOC0] - o["soc_end"],
+        "soc_drop": params[:, P.battery_soc_init] - o["soc_end"],
         "energy_wh_per_km": o["e_terminal_j"] * per_km,
         "wheel_energy_pos_wh_per_km": o["e_wheel_pos_j"] * per_km,
         "peak_power_kw": o["p_terminal_peak_w"] / 1000.0,
@@ -184,7 +187,7 @@ def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) 
 
 
 def _energy(scen: scenario_spec.Scenario, out: np.ndarray) -> pd.DataFrame:
-    frame = pd.DataFrame(out, columns=K.OUTPUTS)
+    frame = pd.DataFrame(out, columns=OUTPUTS)
     frame.insert(0, "scenario", scen.name)
     frame.insert(0, "row", np.arange(len(out)))
     return frame
@@ -193,7 +196,7 @@ def _energy(scen: scenario_spec.Scenario, out: np.ndarray) -> pd.DataFrame:
 def _traces(scen: scenario_spec.Scenario, tr: np.ndarray, stride: int) -> pd.DataFrame:
     """Long trace table with units at the edge (km/h, kW)."""
     n, t = tr.shape[:2]
-    ch = {name: tr[:, :, i].ravel() for i, name in enumerate(K.TRACES)}
+    ch = {name: tr[:, :, i].ravel() for i, name in enumerate(TRACES)}
     return pd.DataFrame({
         "row": np.repeat(np.arange(n), t),
         "scenario": scen.name,

@@ -21,10 +21,42 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from evpipe.components.battery import current_for_power_a, ocv_segment, ocv_slopes, open_circuit_v
-from evpipe.components.motor import copper_coeff
+from evpipe.components.battery import (
+    current_for_power_a,
+    ocv_segment,
+    ocv_slopes,
+    open_circuit_v,
+    soc_after,
+)
+from evpipe.components.controller import (
+    braking_saturated,
+    demand_mps2,
+    integrated,
+    inv_fade_speed,
+    regen_fade,
+)
+from evpipe.components.inverter import battery_power_w
+from evpipe.components.motor import electrical_power_w
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
+from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
 from evpipe.sim import kernel as K
+from evpipe.sim.layout import OUTPUTS, O, P
+from evpipe.sim.step import (
+    FAIL_DEPLETED,
+    FAIL_POWER,
+    FLOWS,
+    add_flows,
+    drive_limit_nm,
+    flows_to_outputs,
+    gear_of,
+    loads_of,
+    motor_of,
+    moving_mass_of,
+    moving_masses,
+    pack_of,
+    regen_limit_nm,
+    step_flows_w,
+)
 
 PATHS = ("fast", "forward")
 #: Code of a design the quasi-static pass cannot evaluate (its drive envelope binds): run forward.
@@ -37,7 +69,10 @@ DRIVE_MARGIN = 1e-3  # a demand within this fraction of the drive envelope goes 
 NG = 24  # motor-speed cells of the envelope bounds
 SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 # Parameters that shape the node trajectory besides m_eff: they must be equal across the batch.
-TRAJECTORY_PARAMS = (K.M_KG, K.AREA, K.CD, K.CRR, K.RHO, K.G, K.KP, K.KI, K.KD, K.BRAKE_MAX)
+TRAJECTORY_PARAMS = (P.vehicle_mass_kg, P.vehicle_frontal_area_m2, P.vehicle_drag_coefficient,
+                     P.vehicle_rolling_coefficient, P.vehicle_air_density_kg_m3,
+                     P.vehicle_gravity_mps2, P.controller_kp_per_s, P.controller_ki_per_s2,
+                     P.controller_kd, P.controller_brake_decel_max_mps2)
 # Node statistics of a trajectory, interpolated per design like the speeds.
 (S_MAXERR, S_SSE, S_NERR, S_VMAX, S_VEND) = range(5)
 
@@ -45,7 +80,8 @@ TRAJECTORY_PARAMS = (K.M_KG, K.AREA, K.CD, K.CRR, K.RHO, K.G, K.KP, K.KI, K.KD, 
 @njit(cache=True, error_model="numpy")
 def _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k):
     """Pack OCV of a parameter row at one SoC (its table segment searched from the start)."""
-    return open_circuit_v(soc, p[K.NS], soc_pts, ocv_pts, ocv_k, ocv_segment(soc, soc_pts, 0))
+    return open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k,
+                          ocv_segment(soc, soc_pts, 0))
 
 
 @njit(cache=True, error_model="numpy")
@@ -61,12 +97,12 @@ def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, reg
     """
     voc_lo = _pack_ocv(p, soc_lo, soc_pts, ocv_pts, ocv_k)
     voc_hi = _pack_ocv(p, soc_hi, soc_pts, ocv_pts, ocv_k)
-    dw = p[K.WMAX] / NG
+    dw = p[P.motor_speed_max_rad_s] / NG
     regen_prev = 0.0
     for i in range(NG + 1):
         w = i * dw
-        drive[i] = K.drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
-        regen_top = min(K.regen_limit_nm(p, kind, w, voc_lo), K.regen_limit_nm(p, kind, w, voc_hi))
+        drive[i] = drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
+        regen_top = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
         regen[i] = (regen_top if i == 0 else min(regen_top, regen_prev)) * (1.0 - 1e-9)
         regen_prev = regen_top
 
@@ -77,8 +113,10 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
 
     Fills speed[0..n], accel_cmd[0..n-1] (the PID's acceleration demand) and `stats`.
     """
-    f_static = p[K.M_KG] * p[K.G] * (p[K.CRR] * math.cos(grade) + math.sin(grade))
-    aero_k = 0.5 * p[K.RHO] * p[K.AREA] * p[K.CD]
+    f_static, _, _, aero_k = loads_of(p, grade)
+    kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
+    brake_max = p[P.controller_brake_decel_max_mps2]
+    inv_m_eff, inv_dt = 1.0 / m_eff, 1.0 / dt
     n = ref.shape[0] - 1
     v, integ, e_prev = v0, 0.0, ref[0] - v0
     max_err = sse = 0.0
@@ -86,13 +124,12 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
     for k in range(n):
         speed[k] = v
         err = ref[k] - v
-        a_cmd = max(p[K.KP] * err + p[K.KI] * integ + p[K.KD] * (err - e_prev) / dt,
-                    -p[K.BRAKE_MAX])
-        if not (a_cmd <= -p[K.BRAKE_MAX] and err < 0.0):
-            integ += err * dt
+        a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
+        integ = integrated(integ, err, dt, braking_saturated(a_cmd, brake_max, err))
         e_prev = err
         accel_cmd[k] = a_cmd
-        v_new = max(v + dt * (m_eff * a_cmd - (f_static + aero_k * v * v)) / m_eff, 0.0)
+        v_new = speed_after_mps(v, dt, m_eff * a_cmd - road_load_n(v, f_static, aero_k),
+                                inv_m_eff)
         max_err = max(max_err, abs(err))
         sse += err * err
         v = v_new
@@ -137,14 +174,13 @@ def _demand_frontier(speed_a, speed_b, accel_a, accel_b):
 @njit(cache=True, error_model="numpy")
 def _surely_saturates(p, kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
     """True when the drive envelope, even at the pass's highest OCV, misses a frontier point."""
-    k_g = p[K.RG] / p[K.RW]
-    m_eff = p[K.M_KG] + p[K.J_ROT] * k_g * k_g
-    soc = min(p[K.SOC0] + SOC_BAND, 1.0)
+    gc, m_eff = gear_of(p), moving_mass_of(p)
+    soc = min(p[P.battery_soc_init] + SOC_BAND, 1.0)
     voc = _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k)
     for q in range(front_v.shape[0]):
-        wm = k_g * front_v[q]
-        t_req = shaft_torque_nm(m_eff * front_a[q], k_g, p[K.ETA_G]) + p[K.B_VISC] * wm
-        if t_req > K.drive_limit_nm(p, kind, wm, voc):
+        wm = gc.k_g * front_v[q]
+        t_req = shaft_torque_nm(gc, m_eff * front_a[q]) + p[P.motor_viscous_nm_s_per_rad] * wm
+        if t_req > drive_limit_nm(p, kind, wm, voc):
             return True
     return False
 
@@ -156,31 +192,24 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     `nodes` rows: speed at step start, its node difference, speed at step end, its difference,
     acceleration demand, its difference (active steps only); w: the design's interpolation weight.
     """
-    k_g = p[K.RG] / p[K.RW]
-    m_eff = p[K.M_KG] + p[K.J_ROT] * k_g * k_g
-    cap_as = p[K.CAP_AH] * 3600.0 * p[K.NP]
-    pack = K.pack_of(p)
-    r_pack = pack.r_pack
-    roll_n = p[K.M_KG] * p[K.G] * p[K.CRR] * math.cos(grade)
-    grade_n = p[K.M_KG] * p[K.G] * math.sin(grade)
-    aero_k = 0.5 * p[K.RHO] * p[K.AREA] * p[K.CD]
-    fade_k = 1.0 / p[K.V_REGEN] if p[K.V_REGEN] > 0.0 else math.inf
-    # Reciprocals hoisted out of the step loop (shaft torque, copper loss, inverter, brake force).
-    t_per_f_pos, t_per_f_neg = 1.0 / (k_g * p[K.ETA_G]), p[K.ETA_G] / k_g
-    k_cu = copper_coeff(kind, p[K.EMF], p[K.R_PH])
-    eta_inv, inv_eta_inv, m_per_dt = p[K.ETA_INV], 1.0 / p[K.ETA_INV], m_eff / dt
-    soc = p[K.SOC0]
+    gc, m, pack, m_eff = gear_of(p), motor_of(p, kind), pack_of(p), moving_mass_of(p)
+    k_g, r_pack = gc.k_g, pack.r_pack
+    f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
+    fade_k = inv_fade_speed(p[P.controller_regen_min_speed_mps])
+    b_visc = p[P.motor_viscous_nm_s_per_rad]
+    eta_inv, inv_eta_inv, inv_dt = p[P.inverter_efficiency], 1.0 / p[P.inverter_efficiency], \
+        1.0 / dt
+    soc = p[P.battery_soc_init]
     j = ocv_segment(soc, soc_pts, 0)
     drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
-    inv_dw = NG / p[K.WMAX]
+    inv_dw = NG / p[P.motor_speed_max_rad_s]
     soc_lo, soc_hi = 1.0, 0.0
-    e_chem = e_int = e_term = e_inv = e_cu = e_visc = e_gear = e_wpos = 0.0
-    e_roll = e_aero = e_grade = e_brake = dist = p_peak = 0.0
+    acc = np.zeros(len(FLOWS))
+    p_peak = 0.0
     n_act = nodes.shape[1]
     for b0 in range(0, n_act, BLOCK):
         j = ocv_segment(soc, soc_pts, j)
-        voc = open_circuit_v(soc, p[K.NS], soc_pts, ocv_pts, ocv_k, j)
-        inv_voc = 1.0 / voc
+        voc = open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k, j)
         if not soc_lo <= soc <= soc_hi:
             soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
             envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
@@ -190,58 +219,42 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
             v_new = nodes[2, q] + w * nodes[3, q]
             f_dem = m_eff * (nodes[4, q] + w * nodes[5, q])
             wm = k_g * v
-            drag_nm = p[K.B_VISC] * wm
-            t_req = f_dem * (t_per_f_pos if f_dem >= 0.0 else t_per_f_neg) + drag_nm
+            drag_nm = b_visc * wm
+            t_req = shaft_torque_nm(gc, f_dem) + drag_nm
             t_em = t_req
             cell = min(int(wm * inv_dw) + 1, NG)
             if t_req > drive_lb[cell]:
-                if t_req > K.drive_limit_nm(p, kind, wm, voc) * (1.0 - DRIVE_MARGIN):
+                if t_req > drive_limit_nm(p, kind, wm, voc) * (1.0 - DRIVE_MARGIN):
                     return NEEDS_FORWARD
             elif t_req < 0.0:
-                fade = min(v * fade_k, 1.0)
+                fade = regen_fade(v, fade_k)
                 if -t_req > regen_lb[cell] * fade:
-                    t_em = max(t_req, -K.regen_limit_nm(p, kind, wm, voc) * fade)
-            f_motor = wheel_force_n(t_em - drag_nm, k_g, p[K.ETA_G])
-            v_mid = 0.5 * (v + v_new)
-            wm_mid = k_g * v_mid
-            p_wheel = f_motor * v_mid
-            p_motor = t_em * wm_mid + k_cu * t_em * t_em
-            p_term = p_motor * (inv_eta_inv if p_motor >= 0.0 else eta_inv)
-            if r_pack > 0.0:
-                current = current_for_power_a(pack, p_term, voc)
-            else:
-                current = p_term * inv_voc
-            aero_n = aero_k * v * v
-            f_res = roll_n + grade_n + aero_n
+                    t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc) * fade)
+            f_motor = wheel_force_n(gc, t_em - drag_nm)
+            wm_mid = k_g * (0.5 * (v + v_new))
+            p_motor = electrical_power_w(m, t_em, wm_mid)
+            p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv)
+            current = current_for_power_a(pack, p_term, voc)
+            f_res = road_load_n(v, f_static, aero_k)
             charge += current * dt
-            e_chem += voc * current * dt
-            e_int += current * current * r_pack * dt
-            e_term += p_term * dt
-            e_inv += (p_term - p_motor) * dt
-            e_cu += (p_motor - t_em * wm_mid) * dt
-            e_visc += drag_nm * wm_mid * dt
-            e_gear += ((t_em - drag_nm) * wm_mid - p_wheel) * dt
-            e_wpos += max(p_wheel, 0.0) * dt
-            e_roll += roll_n * v_mid * dt
-            e_aero += aero_n * v_mid * dt
-            e_grade += grade_n * v_mid * dt
-            e_brake += -(m_per_dt * (v_new - v) - f_motor + f_res) * v_mid * dt
-            dist += v_mid * dt
+            flows = step_flows_w(voc, current, r_pack, p_term, p_motor, t_em, drag_nm, f_motor,
+                                 wm_mid, v, v_new, inv_dt, m_eff, roll_n, grade_n, f_res)
+            add_flows(acc, 0, 1, flows, dt, True)
             p_peak = max(p_peak, p_term)
         if not math.isfinite(charge):
-            return K.FAIL_POWER
-        soc -= charge / cap_as
+            return FAIL_POWER
+        soc = soc_after(soc, charge, 1.0, pack.inv_capacity_as)
         if soc <= 0.0:
-            return K.FAIL_DEPLETED
+            return FAIL_DEPLETED
     stat = stats_a + w * (stats_b - stats_a)
     out[:] = 0.0
-    out[K.O_DIST], out[K.O_MAXERR], out[K.O_SSE] = dist, stat[S_MAXERR], stat[S_SSE]
-    out[K.O_NERR], out[K.O_SOC], out[K.O_ETERM], out[K.O_EWPOS] = stat[S_NERR], soc, e_term, e_wpos
-    out[K.O_PPEAK], out[K.O_VMAXR], out[K.O_V10] = p_peak, stat[S_VMAX], math.nan
-    out[K.O_T100], out[K.O_ECHEM], out[K.O_EINT], out[K.O_EINV] = math.nan, e_chem, e_int, e_inv
-    out[K.O_ECU], out[K.O_EVISC], out[K.O_EGEAR], out[K.O_EROLL] = e_cu, e_visc, e_gear, e_roll
-    out[K.O_EAERO], out[K.O_EGRADE], out[K.O_EBRAKE] = e_aero, e_grade, e_brake
-    out[K.O_KE0], out[K.O_KE1] = 0.5 * m_eff * v0 * v0, 0.5 * m_eff * stat[S_VEND] * stat[S_VEND]
+    flows_to_outputs(acc, 0, 1, out)
+    out[O.max_abs_error_mps], out[O.sum_sq_error] = stat[S_MAXERR], stat[S_SSE]
+    out[O.n_error], out[O.soc_end], out[O.p_terminal_peak_w] = stat[S_NERR], soc, p_peak
+    out[O.v_max_reached_mps], out[O.v10_mps], out[O.t_100kmh_s] = stat[S_VMAX], math.nan, \
+        math.nan
+    out[O.ke_start_j] = kinetic_energy_j(m_eff, v0)
+    out[O.ke_end_j] = kinetic_energy_j(m_eff, stat[S_VEND])
     return 0
 
 
@@ -253,8 +266,7 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
     NEEDS_FORWARD mark the designs to simulate forward.
     """
     n, n_steps = params.shape[0], ref.shape[0] - 1
-    k_g = params[:, K.RG] / params[:, K.RW]
-    u = 1.0 / (params[:, K.M_KG] + params[:, K.J_ROT] * k_g * k_g)
+    u = 1.0 / moving_masses(params)
     u_lo, u_hi = 1.0 / m_a, 1.0 / m_b
     speed = np.empty((2, n_steps + 1))
     accel = np.empty((2, n_steps))
@@ -270,7 +282,7 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
         nodes[2, q], nodes[3, q] = speed[0, k + 1], speed[1, k + 1] - speed[0, k + 1]
         nodes[4, q], nodes[5, q] = accel[0, k], accel[1, k] - accel[0, k]
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
-    out = np.zeros((n, len(K.OUTPUTS)))
+    out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
     du = u_hi - u_lo
     front_v, front_a = _demand_frontier(speed[0], speed[1], accel[0], accel[1])
@@ -306,14 +318,13 @@ def simulate_scenario(params, kind, scen, soc_pts, ocv_pts) -> tuple[np.ndarray,
     shared = (params[:, TRAJECTORY_PARAMS] == params[0, TRAJECTORY_PARAMS]).all()
     if scen.full_demand or scen.kind == "max_speed" or not shared:
         return _forward(params, kind, scen, soc_pts, ocv_pts)
-    k_g = params[:, K.RG] / params[:, K.RW]
-    m_ratio = (params[:, K.M_KG] + params[:, K.J_ROT] * k_g * k_g) / params[0, K.M_KG]
+    m_ratio = moving_masses(params) / params[0, P.vehicle_mass_kg]
     node = np.floor((m_ratio - 1.0) / NODE_STEP)
-    out = np.empty((len(params), len(K.OUTPUTS)))
+    out = np.empty((len(params), len(OUTPUTS)))
     codes = np.empty(len(params), dtype=np.int64)
     for g in np.unique(node):
         rows = np.flatnonzero(node == g)
-        m_a, m_b = (params[0, K.M_KG] * (1.0 + NODE_STEP * x) for x in (g, g + 1))
+        m_a, m_b = (params[0, P.vehicle_mass_kg] * (1.0 + NODE_STEP * x) for x in (g, g + 1))
         out[rows], codes[rows] = cycle_batch(
             params[rows], kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
             scen.speed_init_mps, soc_pts, ocv_pts, m_a, m_b)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -14,7 +13,7 @@ from evpipe.components import COMPONENTS, ConfigError, build_component
 from evpipe.components.base import check_value, numeric_fields
 from evpipe.components.motor import MOTOR_KINDS
 from evpipe.contract import ALIASES
-from evpipe.sim.kernel import PARAMS
+from evpipe.sim.layout import PARAMS
 
 _FIELD_META = {
     f"{section}.{f.name}": f.metadata
@@ -92,12 +91,6 @@ def _suspect_rows(values: np.ndarray, meta) -> np.ndarray:
 def _plain(value):
     """numpy scalars -> Python numbers, so range checks see ints as ints."""
     return value.item() if hasattr(value, "item") else value
-
-
-def sim_fields() -> list[str]:
-    """Every numeric parameter the kernel reads (used to check PARAMS stays complete)."""
-    return [f"{s}.{f.name}" for s, cls in COMPONENTS.items() for f in dataclasses.fields(cls)
-            if "low" in f.metadata]
 
 
 __all__ = ["ALIASES", "ConfigError", "Model", "build_model", "canonical", "param_matrix"]
