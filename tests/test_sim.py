@@ -10,7 +10,8 @@ import evpipe
 from evpipe.components.battery import ocv_slopes
 from evpipe.scenarios import cycles
 from evpipe.sim import kernel as K
-from evpipe.sim.layout import ENERGY_TERMS
+from evpipe.sim import step
+from evpipe.sim.layout import ENERGY_TERMS, OUTPUTS, PARAMS, TRACES, O, P
 from evpipe.sim.params import param_matrix
 from tests.conftest import compose_cfg
 
@@ -170,3 +171,22 @@ def test_depleted_battery_is_a_failed_design_with_reason():
     row = res.designs.iloc[0]
     assert row.status == "failed" and "battery depleted" in row.failure_reason
     assert res.metrics.value.isna().all()
+
+
+def test_layout_names_are_unique_and_every_flow_is_an_output():
+    for names in (PARAMS, OUTPUTS, TRACES, K.LANE_VARS, step.FLOWS):
+        assert len(set(names)) == len(names)
+    assert [P[name.replace(".", "_")] for name in PARAMS] == list(range(len(PARAMS)))
+    assert set(ENERGY_TERMS) < set(step.FLOWS) <= set(OUTPUTS)
+
+
+def test_every_step_flow_is_booked_into_its_own_output():
+    """`add_flows` (written out flow by flow) and `flows_to_outputs` agree with FLOWS."""
+    n = len(step.FLOWS)
+    flows = tuple(float(i + 1) for i in range(n))
+    assert len(step.step_flows_w(*[1.0] * 16)) == n
+    acc = np.zeros(3 * n + 1)
+    step.add_flows(acc, 1, 3, flows, 2.0)  # stride 3, as the lanes' W
+    out = np.zeros(len(OUTPUTS))
+    step.flows_to_outputs(acc, 1, 3, out)
+    assert [out[O[name]] for name in step.FLOWS] == [2.0 * f for f in flows]

@@ -218,7 +218,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             soc = soc_after(soc, current, h, pack.inv_capacity_as)
             flows = step_flows_w(voc, current, r_pack, p_term, pe, t_em, drag_nm, f_motor,
                                  wm_mid, v, v_new, inv_h, m_eff, roll_n, grade_n, f_res)
-            add_flows(acc, 0, 1, flows, h, True)
+            add_flows(acc, 0, 1, flows, h)
             sum_p += p_term
             sum_i += current
             sum_t += t_em

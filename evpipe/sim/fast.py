@@ -239,7 +239,7 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
             charge += current * dt
             flows = step_flows_w(voc, current, r_pack, p_term, p_motor, t_em, drag_nm, f_motor,
                                  wm_mid, v, v_new, inv_dt, m_eff, roll_n, grade_n, f_res)
-            add_flows(acc, 0, 1, flows, dt, True)
+            add_flows(acc, 0, 1, flows, dt)
             p_peak = max(p_peak, p_term)
         if not math.isfinite(charge):
             return FAIL_POWER

@@ -196,10 +196,11 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         ok = live and math.isfinite(current) and not defer
         soc_new = soc_after(soc, current, h, inv_cap) if ok else soc
         v_end = v_new if ok else v
-        flows = step_flows_w(voc, current, pc.r_pack, p_term, p_motor, t_em, drag_nm, f_motor,
-                             wm_mid, v, v_new, inv_dt, S[L.m_eff + l], S[L.roll_n + l],
-                             S[L.grade_n + l], f_res)
-        add_flows(S, FLOWS_AT + l, W, flows, h, ok)
+        # The flows of a step that is not committed count 0 times; its current may be NaN.
+        flows = step_flows_w(voc, current if ok else 0.0, pc.r_pack, p_term, p_motor, t_em,
+                             drag_nm, f_motor, wm_mid, v, v_new, inv_dt, S[L.m_eff + l],
+                             S[L.roll_n + l], S[L.grade_n + l], f_res)
+        add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
         S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
         S[L.max_err + l] = max(max_err, abs(err)) if ok else max_err

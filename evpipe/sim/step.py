@@ -194,24 +194,25 @@ def step_flows_w(voc, current, r_pack, p_term, p_motor, t_em, drag_nm, f_motor, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def add_flows(acc, at, stride, flows, h, ok):
-    """Book the flows over a step of length h into acc[at + i stride] (FLOWS order), if ok.
+def add_flows(acc, at, stride, flows, h):
+    """Book the flows over a step of length h into acc[at + i stride] (FLOWS order).
 
-    Written out flow by flow: a loop here would stop the forward kernel's vectoriser.
+    Written out flow by flow and without branches: either would stop the forward kernel's
+    vectoriser (a lane that does not commit its step books h = 0 of finite flows).
     """
-    acc[at] += flows[0] * h if ok else 0.0
-    acc[at + stride] += flows[1] * h if ok else 0.0
-    acc[at + 2 * stride] += flows[2] * h if ok else 0.0
-    acc[at + 3 * stride] += flows[3] * h if ok else 0.0
-    acc[at + 4 * stride] += flows[4] * h if ok else 0.0
-    acc[at + 5 * stride] += flows[5] * h if ok else 0.0
-    acc[at + 6 * stride] += flows[6] * h if ok else 0.0
-    acc[at + 7 * stride] += flows[7] * h if ok else 0.0
-    acc[at + 8 * stride] += flows[8] * h if ok else 0.0
-    acc[at + 9 * stride] += flows[9] * h if ok else 0.0
-    acc[at + 10 * stride] += flows[10] * h if ok else 0.0
-    acc[at + 11 * stride] += flows[11] * h if ok else 0.0
-    acc[at + 12 * stride] += flows[12] * h if ok else 0.0
+    acc[at] += flows[0] * h
+    acc[at + stride] += flows[1] * h
+    acc[at + 2 * stride] += flows[2] * h
+    acc[at + 3 * stride] += flows[3] * h
+    acc[at + 4 * stride] += flows[4] * h
+    acc[at + 5 * stride] += flows[5] * h
+    acc[at + 6 * stride] += flows[6] * h
+    acc[at + 7 * stride] += flows[7] * h
+    acc[at + 8 * stride] += flows[8] * h
+    acc[at + 9 * stride] += flows[9] * h
+    acc[at + 10 * stride] += flows[10] * h
+    acc[at + 11 * stride] += flows[11] * h
+    acc[at + 12 * stride] += flows[12] * h
 
 
 @njit(cache=True, error_model="numpy")
