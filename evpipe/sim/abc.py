@@ -49,6 +49,8 @@ from evpipe.sim.layout import OUTPUTS, TRACES, O, P, T
 from evpipe.sim.step import (
     FAIL_POWER,
     FLOWS,
+    KMH_100,
+    V10_S,
     add_flows,
     charge_power_max_w,
     drive_power_max_w,
@@ -58,10 +60,12 @@ from evpipe.sim.step import (
     motor_of,
     moving_mass_of,
     pack_of,
+    speed_at_mps,
     split_torque_nm,
     state_failure,
     step_flows_w,
     terminal_speed_mps,
+    time_at_s,
 )
 
 #: Sub-steps per electrical period at wmax and per (L - M) / R: the automatic sub-step is
@@ -75,7 +79,6 @@ _SIN120 = math.sqrt(3.0) / 2.0
 _TWO_PI = 2.0 * math.pi
 
 
-_KMH_100 = 100.0 / 3.6  # the forward kernel's t_0-100 speed
 
 
 @njit(cache=True)
@@ -223,10 +226,10 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             sum_i += current
             sum_t += t_em
             t0 = k * dt + j * h
-            if t0 < 10.0 <= t0 + h:
-                out[O.v10_mps] = v + (v_new - v) * (10.0 - t0) / h
-            if math.isnan(out[O.t_100kmh_s]) and v < _KMH_100 <= v_new:
-                out[O.t_100kmh_s] = t0 + h * (_KMH_100 - v) / (v_new - v)
+            if t0 < V10_S <= t0 + h:
+                out[O.v10_mps] = speed_at_mps(V10_S, t0, h, v, v_new)
+            if math.isnan(out[O.t_100kmh_s]) and v < KMH_100 <= v_new:
+                out[O.t_100kmh_s] = time_at_s(KMH_100, t0, h, v, v_new)
             v = v_new
             out[O.v_max_reached_mps] = max(out[O.v_max_reached_mps], v)
             code = state_failure(v, soc)

@@ -46,6 +46,8 @@ from evpipe.sim.layout import OUTPUTS, TRACES, O, P, T, layout
 from evpipe.sim.step import (
     FAIL_POWER,
     FLOWS,
+    KMH_100,
+    V10_S,
     add_flows,
     drive_nm,
     flows_to_outputs,
@@ -55,13 +57,13 @@ from evpipe.sim.step import (
     moving_mass_of,
     pack_of,
     regen_nm,
+    speed_at_mps,
     split_torque_nm,
     state_failure,
     step_flows_w,
     terminal_speed_mps,
+    time_at_s,
 )
-
-KMH_100 = 100.0 / 3.6
 
 # A state counts as settled when the controller is frozen and the speed changes by less than
 # STEADY_UP_MPS2 up or STEADY_DOWN_MPS2 down (the slow fade of a power limit as the SoC falls).
@@ -209,7 +211,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         S[L.n_err + l] += n_steps
         if full_demand:  # the step-crossing records of V10 and t_0-100 (see OUTPUTS)
             t0 = kl * dt
-            at10 = ok and t0 < 10.0 <= t0 + h  # V10 interpolates within this step (`_unload`)
+            at10 = ok and t0 < V10_S <= t0 + h  # V10 interpolates within this step (`_unload`)
             v10_at, v10_v0, v10_v1 = S[L.v10_at + l], S[L.v10_v0 + l], S[L.v10_v1 + l]
             S[L.v10_at + l] = t0 if at10 else v10_at
             S[L.v10_v0 + l] = v if at10 else v10_v0
@@ -330,10 +332,10 @@ def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o):
     o[O.v10_mps], o[O.t_100kmh_s] = math.nan, math.nan
     if S[L.v10_at + l] >= 0.0:
         t0, v_a, v_b = S[L.v10_at + l], S[L.v10_v0 + l], S[L.v10_v1 + l]
-        o[O.v10_mps] = v_a + (v_b - v_a) * (10.0 - t0) / dt
+        o[O.v10_mps] = speed_at_mps(V10_S, t0, dt, v_a, v_b)
     if S[L.t100_at + l] >= 0.0:
         t0, v_a, v_b = S[L.t100_at + l], S[L.t100_v0 + l], S[L.t100_v1 + l]
-        o[O.t_100kmh_s] = t0 + dt * (KMH_100 - v_a) / (v_b - v_a)
+        o[O.t_100kmh_s] = time_at_s(KMH_100, t0, dt, v_a, v_b)
     m_eff = S[L.m_eff + l]
     o[O.ke_start_j], o[O.ke_end_j] = kinetic_energy_j(m_eff, v0), kinetic_energy_j(m_eff, v)
     if full_demand:
@@ -408,7 +410,7 @@ def _skip_idle(S, nl, k, k_next, dt, full_demand):
             if not full_demand:  # V10 is recorded under full demand only (see OUTPUTS)
                 continue
             for q in range(k, k_next):  # V10 of a car that has no torque at standstill
-                if q * dt < 10.0 <= q * dt + dt:
+                if q * dt < V10_S <= q * dt + dt:
                     S[L.v10_at + l], S[L.v10_v0 + l], S[L.v10_v1 + l] = q * dt, 0.0, 0.0
     return k_next
 

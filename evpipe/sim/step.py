@@ -28,6 +28,8 @@ from evpipe.sim.layout import OUTPUTS, P
 
 # Failure codes (0 = ok); the Python side turns them into one-line reasons.
 FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER = 1, 2, 3
+V10_S = 10.0  # V10 is the speed at this time [s] ...
+KMH_100 = 100.0 / 3.6  # ... and t_0-100 the time at this speed [m/s] (full demand only)
 
 #: The energy flows of a step, in the order `step_flows_w` returns them (and `distance_m`, the
 #: speed), each booked as flow x step length into the output of the same name.
@@ -163,6 +165,18 @@ def terminal_speed_mps(p, kind, voc, grade):
         else:
             v_hi = v_mid
     return 0.5 * (v_lo + v_hi)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def speed_at_mps(t, t0, h, v0, v1):
+    """Speed at time t of a step from speed v0 at t0 to v1 at t0 + h (linear within the step)."""
+    return v0 + (v1 - v0) * (t - t0) / h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def time_at_s(v, t0, h, v0, v1):
+    """Time at which a step from speed v0 at t0 to v1 at t0 + h passes speed v."""
+    return t0 + h * (v - v0) / (v1 - v0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
