@@ -13,6 +13,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e '.[$(EXTRAS)]'
+	$(BIN)/python -m evpipe.warm  # numba compiles the kernels now: the first run starts warm
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -10,6 +10,7 @@ HERE = Path(__file__).resolve().parent
 BENCHMARKS = [
     ["throughput.py", "--batch", "1", "100", "1000", "10000", "--json"],
     ["latency.py"],
+    ["cold_start.py"],  # paper_default with numba's cache empty, then cached
     ["step_cost.py"],  # forward kernel ns per design step, one core
     ["scaling.py"],
     ["memory.py"],     # also the fast path's throughput at a batch of 100,000

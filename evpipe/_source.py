@@ -4,7 +4,12 @@ numba's `cache=True` invalidates a function when its own file changes, but not w
 it calls from another module does (the kernels call the components' functions), so a stale
 compiled kernel could survive an edit. Keying the cache folder by the digest of every physics
 source file makes any such edit start a fresh cache. The same digest enters `model_hash`, so the
-results cache follows the physics too.
+results cache follows the physics too. The folder lives in the package's `__pycache__`, or in the
+user's cache folder where the package is read-only (a wheel installed by another user); making a
+new one removes the folders of older digests beside it, so caches do not pile up.
+
+numba compiles a kernel variant on its first use on a machine, which takes minutes; while it
+does, one line on stderr says so (`compile_notice`). `python -m evpipe.warm` compiles ahead.
 
 The forward kernel runs designs in SIMD lanes. LLVM's tuning for recent Intel cores prefers
 256-bit vectors; on AVX-512 machines evpipe asks for 512-bit ones (8 designs per instruction,
@@ -14,11 +19,20 @@ A user's own NUMBA_CPU_FEATURES or NUMBA_CPU_NAME is left alone.
 
 import hashlib
 import os
+import re
+import shutil
+import sys
+import tempfile
 from functools import cache
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 PHYSICS = ("sim", "components", "scenarios")
+_CACHE_NAME = re.compile(r"numba-[0-9a-f]{16}")
+#: Seconds a variant's first compilation usually takes (2-core AMD EPYC, AVX2; docs "Performance").
+COMPILE_S = {"forward": 120, "fast": 150, "pmsm_abc": 60}
+announced: set[str] = set()
+_variant = [""]  # the variant being dispatched, named in the compile notice
 
 
 @cache
@@ -42,15 +56,46 @@ def configure_numba() -> None:
     numba.config.reload_config()
 
 
-def _cache_folder() -> Path:
-    """The cache folder named by the physics digest, in the package or the user's cache."""
-    folder = PACKAGE / "__pycache__" / f"numba-{physics_digest()[:16]}"
+def _cache_folder(package: Path = PACKAGE) -> Path:
+    """The cache folder named by the physics digest: the first writable of the package's
+    `__pycache__`, the user's cache folder and the temp folder."""
+    name = f"numba-{physics_digest()[:16]}"
+    parents = (package / "__pycache__", user_cache(), Path(tempfile.gettempdir()) / "evpipe")
+    for parent in parents:
+        if _make(parent / name):
+            return parent / name
+    return parents[-1] / name
+
+
+def user_cache() -> Path:
+    """evpipe's folder in the user's cache: $XDG_CACHE_HOME/evpipe, else ~/.cache/evpipe."""
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    return (Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache") / "evpipe"
+
+
+def _make(folder: Path) -> bool:
+    """Whether `folder` exists writable (made now if absent, pruning older digests beside it)."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only install: fall back to the user's cache folder
-        folder = Path.home() / ".cache" / "evpipe" / f"numba-{physics_digest()[:16]}"
-        folder.mkdir(parents=True, exist_ok=True)
-    return folder
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        folder.mkdir()
+    except FileExistsError:
+        pass
+    except OSError:
+        return False
+    else:
+        _prune(folder)
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def _prune(keep: Path) -> None:
+    """Remove the cache folders of other digests beside `keep`."""
+    for old in keep.parent.iterdir():
+        if old != keep and old.is_dir() and _CACHE_NAME.fullmatch(old.name):
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def _prefer_wide_vectors() -> None:
@@ -62,3 +107,38 @@ def _prefer_wide_vectors() -> None:
     features = llvm.get_host_cpu_features().flatten()
     if "+avx512f" in features.split(","):
         os.environ["NUMBA_CPU_FEATURES"] = features + ",-prefer-256-bit"
+
+
+def compile_notice(variant: str) -> None:
+    """Name the kernel variant about to be dispatched: if numba has to compile evpipe code for
+    it (not in the on-disk cache), one line on stderr says so, once per variant and process."""
+    _variant[0] = variant
+    _listen()
+
+
+def usual(variant: str) -> str:
+    """How long the variant's first compilation usually takes, for the notice."""
+    seconds = COMPILE_S.get(variant)
+    if seconds is None:
+        return "a few minutes"
+    return f"~{seconds} s" if seconds < 100 else f"~{seconds / 60:.0f} min"
+
+
+@cache
+def _listen() -> None:
+    """Register, once, the listener numba calls when it compiles (after a cache miss only)."""
+    from numba.core import event
+
+    class Notice(event.Listener):
+        def on_start(self, ev: event.Event) -> None:
+            variant = _variant[0]
+            module = getattr(ev.data["dispatcher"].py_func, "__module__", "")
+            if variant and variant not in announced and module.startswith("evpipe."):
+                announced.add(variant)
+                print(f"evpipe: compiling the simulation kernel ({variant}) for this machine, "
+                      f"once; usually {usual(variant)}", file=sys.stderr, flush=True)
+
+        def on_end(self, ev: event.Event) -> None:
+            pass
+
+    event.register("numba:compile", Notice())

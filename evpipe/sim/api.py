@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 
-from evpipe._source import physics_digest
+from evpipe._source import compile_notice, physics_digest
 from evpipe.components.base import ConfigError, check_value
 from evpipe.scenarios import spec as scenario_spec
 from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
@@ -121,7 +121,9 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
         n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
         kernel = abc_kernel if model.motor_kind == abc_kernel.KIND_ABC else K  # issue 6
-        if use_fast and kernel is K and not want_trace:
+        fast_here = use_fast and kernel is K and not want_trace
+        compile_notice("pmsm_abc" if kernel is abc_kernel else "fast" if fast_here else "forward")
+        if fast_here:
             out, scen_codes = fast.simulate_scenario(params, model.motor_kind, scen, soc_pts,
                                                      ocv_pts)
         else:

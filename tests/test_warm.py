@@ -1,0 +1,97 @@
+"""Ready in seconds: the numba cache folder, the compile notice and `python -m evpipe.warm`."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evpipe import _source
+from evpipe._source import _cache_folder, physics_digest, user_cache
+from tests.conftest import ROOT
+
+NOTICE = "evpipe: compiling the simulation kernel"
+
+
+def _warm(*args: str, **env: str) -> subprocess.CompletedProcess:
+    base = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    return subprocess.run([sys.executable, "-m", "evpipe.warm", *args], cwd=ROOT, text=True,
+                          capture_output=True, timeout=1200, env={**base, **env})
+
+
+def _name() -> str:
+    return f"numba-{physics_digest()[:16]}"
+
+
+def test_cache_folder_is_in_the_package_when_writable(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _cache_folder(tmp_path / "pkg") == tmp_path / "pkg" / "__pycache__" / _name()
+    assert not (tmp_path / "xdg").exists()
+
+
+def test_read_only_install_falls_back_to_the_user_cache(tmp_path, monkeypatch):
+    (tmp_path / "pkg").write_text("")  # no folder can be made under a file, whoever runs this
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    folder = _cache_folder(tmp_path / "pkg")
+    assert folder == tmp_path / "xdg" / "evpipe" / _name() and folder.is_dir()
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative")  # not absolute: ignored, as XDG says
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert user_cache() == tmp_path / "home" / ".cache" / "evpipe"
+
+
+def test_a_new_digest_prunes_older_cache_folders_beside_it(tmp_path):
+    cache = tmp_path / "pkg" / "__pycache__"
+    old = cache / "numba-0123456789abcdef"
+    (old / "sim_x").mkdir(parents=True)
+    (old / "sim_x" / "kernel.f-1.py311.nbi").write_bytes(b"old")
+    other = cache / "numba-notadigest"  # not a digest folder: left alone
+    other.mkdir()
+    (cache / "module.cpython-311.pyc").write_bytes(b"")
+    folder = _cache_folder(tmp_path / "pkg")
+    assert folder.is_dir() and not old.exists()
+    assert other.is_dir() and (cache / "module.cpython-311.pyc").exists()
+    old.mkdir()  # the current folder already exists: nothing is pruned
+    assert _cache_folder(tmp_path / "pkg") == folder and old.is_dir()
+
+
+def test_warm_refuses_an_unknown_strategy_in_one_line():
+    out = _warm("forward", "turbo")
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr == ("evpipe.warm: unknown strategy 'turbo'; choose from forward, fast, "
+                          "pmsm_abc\n")
+
+
+def test_notice_names_the_variant_once_per_process(monkeypatch, capsys):
+    """The listener speaks on a compile of evpipe code only, once per variant."""
+    from numba.core import event
+
+    monkeypatch.setattr(_source, "announced", set())
+    dispatcher = type("D", (), {"py_func": _cache_folder})()
+    _source.compile_notice("forward")
+    for _ in range(3):
+        with event.trigger_event("numba:compile", data={"dispatcher": dispatcher}):
+            pass
+    foreign = type("D", (), {"py_func": Path.cwd})()
+    _source.compile_notice("fast")
+    with event.trigger_event("numba:compile", data={"dispatcher": foreign}):
+        pass
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"{NOTICE} (forward) for this machine, once; usually "
+                   f"{_source.usual('forward')}"]
+
+
+@pytest.mark.slow
+def test_warm_compiles_with_one_notice_then_starts_from_the_cache(tmp_path):
+    """One compile of the cheapest variant into an empty cache folder, then a cached start."""
+    cache = str(tmp_path / "numba")
+    cold = _warm("pmsm_abc", NUMBA_CACHE_DIR=cache)
+    assert cold.returncode == 0, cold.stderr[-2000:]
+    assert cold.stderr.count(NOTICE) == 1 and f"{NOTICE} (pmsm_abc)" in cold.stderr
+    assert cold.stdout.startswith("pmsm_abc: ") and cold.stdout.endswith(" s (compiled)\n")
+    assert list(Path(cache).rglob("*.nbi")), "numba wrote no cache index"
+    warm = _warm("pmsm_abc", NUMBA_CACHE_DIR=cache)
+    assert warm.returncode == 0 and NOTICE not in warm.stderr, warm.stderr[-2000:]
+    assert warm.stdout.endswith(" s (cached)\n")
