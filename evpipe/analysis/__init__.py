@@ -25,13 +25,15 @@ MODES = ("robustness", "verify", "sensitivity")
 
 def validate(cfg: DictConfig) -> None:
     """Check the analyses a config declares before anything is simulated (one-line errors)."""
-    from evpipe.analysis import robustness, sensitivity, verification
+    from evpipe.analysis import robustness, verification
 
     if cfg.get("verification") is not None:
         verification.Spec.from_cfg(cfg)
     if cfg.get("robustness") is not None:
         robustness.Spec.from_cfg(cfg)
-    if cfg.mode == "sensitivity":
+    if cfg.mode == "sensitivity":  # imported only here: SALib brings scipy.stats (seconds)
+        from evpipe.analysis import sensitivity
+
         sensitivity.Spec.from_cfg(cfg)
 
 
