@@ -132,7 +132,8 @@ def _listen() -> None:
     class Notice(event.Listener):
         def on_start(self, ev: event.Event) -> None:
             variant = _variant[0]
-            module = getattr(ev.data["dispatcher"].py_func, "__module__", "")
+            func = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
+            module = getattr(func, "__module__", None) or ""
             if variant and variant not in announced and module.startswith("evpipe."):
                 announced.add(variant)
                 print(f"evpipe: compiling the simulation kernel ({variant}) for this machine, "
