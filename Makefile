@@ -11,9 +11,10 @@ EXTRAS := dev,dask,postgres,joblib,slurm,peers,docs
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
+# Install, then compile the simulation kernels for this machine: the first run starts warm.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e '.[$(EXTRAS)]'
-	$(BIN)/python -m evpipe.warm  # numba compiles the kernels now: the first run starts warm
+	$(BIN)/python -m evpipe.warm
 	touch $(STAMP)
 
 install: $(STAMP)
