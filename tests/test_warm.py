@@ -16,10 +16,14 @@ from tests.conftest import ROOT
 NOTICE = "evpipe: compiling the simulation kernel"
 
 
-def _warm(*args: str, **env: str) -> subprocess.CompletedProcess:
+def _run(module: str, *args: str, cwd: Path = ROOT, **env: str) -> subprocess.CompletedProcess:
     base = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
-    return subprocess.run([sys.executable, "-m", "evpipe.warm", *args], cwd=ROOT, text=True,
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, text=True,
                           capture_output=True, timeout=1200, env={**base, **env})
+
+
+def _warm(*args: str, **env: str) -> subprocess.CompletedProcess:
+    return _run("evpipe.warm", *args, **env)
 
 
 def _name() -> str:
@@ -85,13 +89,19 @@ def test_notice_names_the_variant_once_per_process(monkeypatch, capsys):
 
 @pytest.mark.slow
 def test_warm_compiles_with_one_notice_then_starts_from_the_cache(tmp_path):
-    """One compile of the cheapest variant into an empty cache folder, then a cached start."""
+    """One compile of the cheapest variant into an empty cache folder, then cached starts:
+    warm again, and the app over the paper's performance tests."""
     cache = str(tmp_path / "numba")
     cold = _warm("pmsm_abc", NUMBA_CACHE_DIR=cache)
     assert cold.returncode == 0, cold.stderr[-2000:]
     assert cold.stderr.count(NOTICE) == 1 and f"{NOTICE} (pmsm_abc)" in cold.stderr
     assert cold.stdout.startswith("pmsm_abc: ") and cold.stdout.endswith(" s (compiled)\n")
     assert list(Path(cache).rglob("*.nbi")), "numba wrote no cache index"
-    warm = _warm("pmsm_abc", NUMBA_CACHE_DIR=cache)
-    assert warm.returncode == 0 and NOTICE not in warm.stderr, warm.stderr[-2000:]
-    assert warm.stdout.endswith(" s (cached)\n")
+    again = _warm("pmsm_abc", NUMBA_CACHE_DIR=cache)
+    assert again.returncode == 0 and NOTICE not in again.stderr, again.stderr[-2000:]
+    assert again.stdout.endswith(" s (cached)\n")
+    study = _run("evpipe", "+experiment=paper_default", "motor=pmsm_abc", "scenario=[]",
+                 "db.url=duckdb:///abc.duckdb", "hydra.run.dir=out", cwd=tmp_path,
+                 NUMBA_CACHE_DIR=cache)  # the real tests' durations: the same kernel
+    assert study.returncode == 0 and NOTICE not in study.stderr, study.stderr[-2000:]
+    assert (tmp_path / "out" / "metrics.csv").exists()
