@@ -15,12 +15,11 @@ from omegaconf import DictConfig, OmegaConf
 from evpipe._source import compile_notice, physics_digest
 from evpipe.components.base import ConfigError, check_value
 from evpipe.scenarios import spec as scenario_spec
-from evpipe.sim import abc as abc_kernel  # issue 6: motor=pmsm_abc
 from evpipe.sim import fast
-from evpipe.sim import kernel as K
 from evpipe.sim.layout import OUTPUTS, TRACES, P
 from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
 from evpipe.sim.step import FAIL_DEPLETED, FAIL_NONFINITE, FAIL_POWER
+from evpipe.sim.strategies import STRATEGIES, strategy_for
 
 FAIL_REASONS = {
     FAIL_NONFINITE: "simulation diverged (non-finite speed or state of charge)",
@@ -109,7 +108,7 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
     tolerance of the forward one, docs "Performance"). `.wide()` gives one row per label.
     """
     model, scens = validate(cfg)
-    use_fast = sim_path(cfg) == "fast"
+    path = sim_path(cfg)
     designs = designs.reset_index(drop=True)
     names = SimResult.labels_of(designs, labels)
     designs = designs.drop(columns="label", errors="ignore")
@@ -122,16 +121,10 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         want_trace = traces is True or (isinstance(traces, list | tuple) and scen.name in traces)
         stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
         n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
-        kernel = abc_kernel if model.motor_kind == abc_kernel.KIND_ABC else K  # issue 6
-        fast_here = use_fast and kernel is K and not want_trace
-        compile_notice("pmsm_abc" if kernel is abc_kernel else "fast" if fast_here else "forward")
-        if fast_here:
-            out, scen_codes = fast.simulate_scenario(params, model.motor_kind, scen, soc_pts,
-                                                     ocv_pts)
-        else:
-            out, scen_codes, tr = kernel.simulate_batch(
-                params, model.motor_kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
-                scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace, stride)
+        name = strategy_for(model.motor_kind, path, want_trace)
+        compile_notice(name)
+        out, scen_codes, tr = STRATEGIES[name](params, model.motor_kind, scen, soc_pts, ocv_pts,
+                                               n_trace, stride)
         for code in np.unique(scen_codes[scen_codes > 0]):
             hit = (scen_codes == code) & (codes == 0)
             reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
