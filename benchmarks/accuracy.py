@@ -52,7 +52,8 @@ def sample(n: int, seed: int = 0) -> pd.DataFrame:
 
 
 def compare(tested: pd.DataFrame, reference: pd.DataFrame) -> list[dict]:
-    """Worst difference per metric over the designs both runs simulated to the end."""
+    """Worst difference per metric, and the share of designs beyond the tolerance, over the
+    designs both runs simulated to the end."""
     both_ok = (tested["status"] == "ok").to_numpy() & (reference["status"] == "ok").to_numpy()
     rows = []
     for column, (atol, rtol) in TOLERANCE.items():
@@ -63,6 +64,7 @@ def compare(tested: pd.DataFrame, reference: pd.DataFrame) -> list[dict]:
         allowed = (atol + rtol * np.abs(b))[finite]
         worst = int(np.argmax(diff / allowed)) if len(diff) else 0
         rows.append({"metric": column, "designs": int(finite.sum()),
+                     "outside_pct": float(100.0 * (diff > allowed).mean()) if len(diff) else 0.0,
                      "worst_diff": float(diff[worst]) if len(diff) else 0.0,
                      "allowed": float(allowed[worst]) if len(diff) else atol,
                      "worst_ratio": float(diff[worst] / allowed[worst]) if len(diff) else 0.0})

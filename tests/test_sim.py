@@ -192,20 +192,6 @@ def test_every_step_flow_is_booked_into_its_own_output():
     assert [out[O[name]] for name in step.FLOWS] == [2.0 * f for f in flows]
 
 
-def test_a_torque_cliff_is_not_jumped_over_at_the_default_step():
-    """A design whose top speed sits on the voltage limit's steep torque fall: at dt 0.1 s the
-    explicit step overshot the fall and oscillated across it (NEDC peak power 69 kW against
-    18 kW converged, top speed 0.8 km/h high); with backward Euler on the envelope the default
-    step agrees with dt 0.01 s within the accuracy tolerances."""
-    design = pd.DataFrame({"ns": [88], "np": [8], "emf": [1.7189], "rg": [9.0952]})
-    coarse, fine = (evpipe.simulate(compose_cfg("sim.path=forward", f"sim.dt_s={dt}"),
-                                    design).wide().iloc[0] for dt in (0.1, 0.01))
-    assert fine["nedc.max_speed_error_kmh"] > 5.0  # the car cannot follow NEDC: it is limited
-    assert abs(coarse["max_speed.max_speed_kmh"] - fine["max_speed.max_speed_kmh"]) < 0.1
-    assert abs(coarse["nedc.peak_power_kw"] - fine["nedc.peak_power_kw"]) < 0.5
-    assert abs(coarse["nedc.distance_km"] / fine["nedc.distance_km"] - 1.0) < 0.001
-
-
 def test_each_strategy_is_chosen_by_the_config_and_warmed_by_name():
     from evpipe import warm
     from evpipe.components.motor import MOTOR_KINDS

@@ -50,7 +50,6 @@ from evpipe.sim.step import (
     V10_S,
     add_flows,
     drive_nm,
-    envelope_speed_change_mps,
     flows_to_outputs,
     gear_of,
     loads_of,
@@ -170,27 +169,12 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             f_fb = min(f_dem - wheel_force_n(gc, t_em - drag_nm), 0.0)
             integ = integrated(integ, err, dt, saturated)
             frozen = saturated or abs(err) <= STEADY_ERR
-        f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
-        v_new = speed_after_mps(v, dt, wheel_force_n(gc, t_em - drag_nm) + f_fb - f_res,
-                                S[L.inv_m_eff + l])
-        # Where the drive envelope binds within the step, the torque of the step's end speed
-        # (the speed change it gives is exact; the PID integrator holds, as when saturated).
-        dv = envelope_speed_change_mps(m, pc, gc, eta_inv, S[L.mod_max + l], voc, v, v_new - v,
-                                       t_em, drag_nm, dt, S[L.inv_m_eff + l])
-        bound = t_em > drag_nm and dv != v_new - v
-        t_em = (shaft_torque_nm(gc, S[L.m_eff + l] * dv * inv_dt - f_fb + f_res) + drag_nm
-                if bound else t_em)
-        v_new = v + dv if bound else v_new
-        integ = S[L.integ + l] if bound else integ
-        frozen = frozen or bound
         f_motor = wheel_force_n(gc, t_em - drag_nm)
+        f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
+        v_new = speed_after_mps(v, dt, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
         wm_mid = gc.k_g * (0.5 * (v + v_new))
         p_motor = electrical_power_w(m, t_em, wm_mid)
         p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv)
-        # The power peak at the step's end as well as its middle: with the torque held over a
-        # step, the corner of the torque and power limits is crossed within it.
-        p_term_end = battery_power_w(electrical_power_w(m, t_em, gc.k_g * v_new), eta_inv,
-                                     inv_eta_inv)
         current = current_for_power_a(pc, p_term, voc)
         settled = frozen and -STEADY_DOWN_MPS2 * dt <= v_new - v <= STEADY_UP_MPS2 * dt
         calm = S[L.calm + l] + 1.0 if settled else 0.0
@@ -220,7 +204,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
                              S[L.roll_n + l], S[L.grade_n + l], f_res)
         add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
-        S[L.p_peak + l] = max(p_peak, p_term, p_term_end) if ok else p_peak
+        S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
         S[L.max_err + l] = max(max_err, abs(err)) if ok else max_err
         n_steps = steps if ok else 0.0
         S[L.sse + l] += err * err * n_steps

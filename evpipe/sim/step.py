@@ -139,43 +139,6 @@ def split_torque_nm(t_req, t_drive, t_regen):
     return min(t_req, t_drive) if t_req >= 0.0 else max(t_req, -t_regen)
 
 
-#: Illinois steps of the implicit speed update on the drive envelope (`envelope_speed_change_mps`)
-ENVELOPE_ITERATIONS = 6
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def envelope_speed_change_mps(m, pc, gc, eta_inv, mod_max, voc, v, dv0, t_cmd, drag_nm, dt,
-                              inv_m_eff):
-    """Speed change of a driving step with the motor torque taken at the step's end speed where
-    the drive envelope falls below the commanded torque t_cmd within the step.
-
-    Backward Euler on the envelope: a torque cliff at the voltage or speed limit is not jumped
-    over (explicit steps would overshoot it and oscillate across it, with spurious power peaks).
-    Solves dv = dv0 + dt / m [F(v + dv) - F(v)] on [0, dv0] by the Illinois method, F the wheel
-    force of min(t_cmd, envelope); dv0 is the explicit step and stands where the envelope does
-    not bind. Written without returning branches, which would stop the vectoriser.
-    """
-    up = max(dv0, 0.0)
-    f_cmd = wheel_force_n(gc, t_cmd - drag_nm)
-    t_end = drive_nm(m, pc, eta_inv, mod_max, gc.k_g * (v + up), voc)
-    f_hi = wheel_force_n(gc, min(t_cmd, t_end) - drag_nm) - f_cmd
-    lo, g_lo = 0.0, -up
-    hi, g_hi = up, -dt * inv_m_eff * f_hi  # >= 0: the root lies in [lo, hi]
-    side = 0.0
-    x = up
-    for _ in range(ENVELOPE_ITERATIONS):
-        x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo) if g_hi > g_lo else hi
-        t_x = drive_nm(m, pc, eta_inv, mod_max, gc.k_g * (v + x), voc)
-        g_x = x - up - dt * inv_m_eff * (wheel_force_n(gc, min(t_cmd, t_x) - drag_nm) - f_cmd)
-        below = g_x < 0.0
-        g_hi = (0.5 * g_hi if side < 0.0 else g_hi) if below else g_x
-        g_lo = g_x if below else (0.5 * g_lo if side > 0.0 else g_lo)
-        lo = x if below else lo
-        hi = hi if below else x
-        side = -1.0 if below else 1.0
-    return x if dv0 > 0.0 and f_hi < 0.0 else dv0
-
-
 @njit(cache=True, error_model="numpy")
 def _net_full_force_n(p, kind, voc, grade, v):
     """Tractive force at full demand minus road load, at speed v [N]."""
