@@ -11,6 +11,7 @@ BENCHMARKS = [
     ["throughput.py", "--batch", "1", "100", "1000", "10000", "--json"],
     ["latency.py"],
     ["cold_start.py"],  # paper_default with numba's cache empty, then cached
+    ["accuracy.py", "--n", "1000", "--json"],  # default against forward at dt 0.01 s
     ["step_cost.py"],  # forward kernel ns per design step, one core
     ["scaling.py"],
     ["memory.py"],     # also the fast path's throughput at a batch of 100,000
