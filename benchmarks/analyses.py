@@ -29,13 +29,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 from tabulate import tabulate
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from throughput import machine  # noqa: E402
+from machine import describe, machine  # noqa: E402
+from throughput import config  # noqa: E402
 
 import evpipe  # noqa: E402
 from evpipe import report  # noqa: E402
@@ -43,20 +43,7 @@ from evpipe.analysis import common, robustness, sensitivity, verification  # noq
 from evpipe.db import Store  # noqa: E402
 from evpipe.optimize import main as study  # noqa: E402
 
-CONF = ROOT / "evpipe" / "conf"
 BUDGET_S = {"robustness": 5.0, "sensitivity": 30.0, "verification": 20.0}
-
-
-def config(*overrides: str):
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
-
-
-def vector_features() -> list[str]:
-    """The CPU's SIMD extensions (from /proc/cpuinfo)."""
-    flags = next((line.split(":", 1)[1].split() for line in
-                  Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags")), [])
-    return sorted(f for f in flags if f.startswith(("sse", "ssse", "avx", "fma")))
 
 
 class SimulateClock:
@@ -130,11 +117,10 @@ def main() -> None:
         store.close()
     for row in rows:
         print(row.pop("summary"))
-    info = {**machine(), "vector_features": vector_features()}
+    info = machine()
     print(tabulate(rows, headers="keys"))
     print(f"picks: {n_picks} (the default rules' distinct rank-1 designs of a {args.pop} x "
-          f"{args.gen} study); CPU {info['cpu']}, {info['nproc']} cores, load "
-          f"{info['load_avg_1min']:.2f}; vector features: {' '.join(info['vector_features'])}")
+          f"{args.gen} study); {describe(info)}")
     print(json.dumps({"benchmark": "analyses", "picks": n_picks, "rows": rows, **info}))
 
 

@@ -1,5 +1,7 @@
 """Synthetic designs/metrics batches for the database tests (no simulation needed)."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
@@ -59,3 +61,12 @@ def two_studies(store) -> list[str]:
         store.finish_run(run_id)
         run_ids.append(run_id)
     return run_ids
+
+
+def two_studies_db(path: Path) -> Path:
+    """A DuckDB file at `path` holding `two_studies`."""
+    from evpipe.db import Store
+
+    with Store(str(path)) as store:
+        two_studies(store)
+    return path

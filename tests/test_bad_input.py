@@ -18,7 +18,7 @@ from pathlib import Path
 
 import duckdb
 import pytest
-from db_synth import batch, run_kwargs, two_studies
+from db_synth import batch, run_kwargs, two_studies_db
 
 from evpipe.db import SchemaError, Store, StoreError
 from evpipe.errors import EvpipeError
@@ -39,10 +39,7 @@ def _one_line(exc: BaseException) -> str:
 @pytest.fixture(scope="module")
 def good_bytes(tmp_path_factory) -> bytes:
     """The bytes of a small evpipe database (two finished studies)."""
-    path = tmp_path_factory.mktemp("good") / "ev.duckdb"
-    with Store(str(path)) as store:
-        two_studies(store)
-    return path.read_bytes()
+    return two_studies_db(tmp_path_factory.mktemp("good") / "ev.duckdb").read_bytes()
 
 
 def _sqlite(path: Path) -> None:
@@ -213,9 +210,7 @@ def test_a_report_folder_that_is_a_file_is_refused_before_any_pick_is_written(
 ):
     from evpipe.report.__main__ import main
 
-    db = tmp_path / "ev.duckdb"
-    with Store(str(db)) as store:
-        two_studies(store)
+    db = two_studies_db(tmp_path / "ev.duckdb")
     (tmp_path / "file").write_text("not a folder")
     before = _digest(db)
     with pytest.raises(SystemExit) as done:

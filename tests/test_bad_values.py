@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from db_synth import two_studies
+from db_synth import two_studies_db
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf, open_dict
@@ -33,7 +33,6 @@ from evpipe.backends import BACKENDS
 from evpipe.components import COMPONENTS
 from evpipe.components.base import numeric_fields
 from evpipe.contract import ALIASES, MODES
-from evpipe.db import Store
 from evpipe.errors import EvpipeError
 from evpipe.optimize.algorithms import ALGORITHMS
 from tests.conftest import ROOT, compose_cfg
@@ -163,10 +162,7 @@ SELECTORS = {"mode", "evaluator.kind", "optimizer.kind"}
 
 @pytest.fixture(scope="module")
 def db(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("values") / "ev.duckdb"
-    with Store(str(path)) as store:
-        two_studies(store)
-    return path
+    return two_studies_db(tmp_path_factory.mktemp("values") / "ev.duckdb")
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from db_synth import batch, run_kwargs, two_studies
+from db_synth import batch, run_kwargs, two_studies_db
 from filelock import FileLock
 
 from evpipe.db import Store
@@ -196,10 +196,7 @@ def test_docs_has_the_example_queries():
 
 @pytest.fixture(scope="module")
 def studies_db(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("docs") / "two.duckdb"
-    with Store(str(path)) as store:
-        two_studies(store)
-    return path
+    return two_studies_db(tmp_path_factory.mktemp("docs") / "two.duckdb")
 
 
 @pytest.mark.parametrize("sql", DOC_QUERIES, ids=lambda q: " ".join(q.split())[:40])
