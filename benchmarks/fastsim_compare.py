@@ -4,8 +4,7 @@
 cycle, battery-terminal and positive-wheel energy per km from both tools and evpipe's difference
 in %, then a JSON line with the machine and versions. FASTSim runs the car's source vehicle
 without its cabin, HVAC and battery thermal models (what evpipe imports), on evpipe's traces, with
-trace misses recorded. Needs the `peers` extra; the evpipe columns need a core that reads the
-imported-vehicle schema (docs/real_vehicles.md) and say why when it does not.
+trace misses recorded. Needs the `peers` extra.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ from tabulate import tabulate
 from throughput import config
 
 import evpipe
-from evpipe.errors import EvpipeError
 from evpipe.vehicles import fastsim_run
 from evpipe.vehicles.write import imported_source
 
@@ -51,18 +49,16 @@ def evpipe_side(vehicle: str, overrides: list[str]) -> pd.DataFrame:
         columns=EVPIPE_METRICS).loc[list(CYCLES)]
 
 
-def side_by_side(fs: pd.DataFrame, ev: pd.DataFrame | None) -> pd.DataFrame:
-    table = pd.DataFrame({"fastsim_terminal_wh_per_km": fs["terminal"],
-                          "fastsim_wheel_pos_wh_per_km": fs["wheel_pos"],
-                          "fastsim_distance_km": fs["distance_km"],
-                          "fastsim_trace_met": fs["trace_met"]})
-    if ev is not None:
-        table["evpipe_terminal_wh_per_km"] = ev["terminal"]
-        table["terminal_diff_pct"] = 100.0 * (ev["terminal"] / fs["terminal"] - 1.0)
-        table["evpipe_wheel_pos_wh_per_km"] = ev["wheel_pos"]
-        table["wheel_pos_diff_pct"] = 100.0 * (ev["wheel_pos"] / fs["wheel_pos"] - 1.0)
-        table["evpipe_distance_km"] = ev["distance_km"]
-    return table
+def side_by_side(fs: pd.DataFrame, ev: pd.DataFrame) -> pd.DataFrame:
+    return pd.DataFrame({"fastsim_terminal_wh_per_km": fs["terminal"],
+                         "fastsim_wheel_pos_wh_per_km": fs["wheel_pos"],
+                         "fastsim_distance_km": fs["distance_km"],
+                         "fastsim_trace_met": fs["trace_met"],
+                         "evpipe_terminal_wh_per_km": ev["terminal"],
+                         "terminal_diff_pct": 100.0 * (ev["terminal"] / fs["terminal"] - 1.0),
+                         "evpipe_wheel_pos_wh_per_km": ev["wheel_pos"],
+                         "wheel_pos_diff_pct": 100.0 * (ev["wheel_pos"] / fs["wheel_pos"] - 1.0),
+                         "evpipe_distance_km": ev["distance_km"]})
 
 
 def main() -> None:
@@ -76,22 +72,15 @@ def main() -> None:
         print(f"fastsim_compare: skipped: {exc}")
         return
     resource = imported_source(args.vehicle)
-    fs = fastsim_side(resource)
-    try:
-        ev, reason = evpipe_side(args.vehicle, args.overrides), None
-    except EvpipeError as exc:
-        ev, reason = None, str(exc)
-    table = side_by_side(fs, ev)
+    table = side_by_side(fastsim_side(resource), evpipe_side(args.vehicle, args.overrides))
     print(f"vehicle={args.vehicle} (FASTSim {version} resource {resource}, thermal models off)")
     print(tabulate(table.round(3), headers="keys", tablefmt="github"))
-    if reason:
-        print(f"evpipe: not run: {reason}")
     print(f"FASTSim {version}, evpipe {evpipe.__version__}, Python {platform.python_version()}; "
           f"{describe(machine())}")
     print(json.dumps({"benchmark": "fastsim_compare", "vehicle": args.vehicle,
                       "fastsim_resource": resource, "fastsim_version": version,
                       "evpipe_version": evpipe.__version__, "python": platform.python_version(),
-                      "evpipe_overrides": args.overrides, "evpipe_not_run": reason,
+                      "evpipe_overrides": args.overrides,
                       "rows": json.loads(table.to_json(orient="index")), **machine()}))
 
 

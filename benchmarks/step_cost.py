@@ -32,7 +32,7 @@ def measure(n: int, box: str, repeat: int = 3) -> list[dict]:
     rows = []
     for s in scens:
         args = (params, model.motor_kind, s.speed_ref_mps, s.dt_s, s.grade_rad, s.speed_init_mps,
-                s.full_demand, soc_pts, ocv_pts, 0, 1)
+                s.full_demand, soc_pts, ocv_pts, 0, 1, model.tables, model.tabled)
         K.simulate_batch(*args)  # compile or load the cache
         best = min(_timed(args) for _ in range(repeat))
         steps = n * (len(s.speed_ref_mps) - 1)

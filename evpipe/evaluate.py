@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 import evpipe
 from evpipe.backends import STATUS_COLUMNS, Backend, close_backend, make_backend
@@ -99,11 +99,7 @@ class Evaluator:
         self.model_hash = evpipe.model_hash(cfg, list(dict.fromkeys([*self.variables, *ALIASES])))
         self.use_cache = store is not None and bool(cfg.db.get("cache", True))
         self.backend = backend or make_backend(cfg)
-        self.fixed = {
-            alias: OmegaConf.select(cfg, path)
-            for alias, path in ALIASES.items()
-            if alias not in self.variables
-        }
+        self.fixed = _fixed_aliases(cfg, self.variables)
         self._index: CacheIndex | None = None  # read from the store at the first lookup
 
     def close(self) -> None:
@@ -299,6 +295,14 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
             "value": values.ravel(),
         }
     )
+
+
+def _fixed_aliases(cfg: DictConfig, variables: list[str]) -> dict[str, float]:
+    """The config's value of each alias that is not a design variable (its component's default
+    where the config leaves it out, as for an energy store's ns and np, which it does not use)."""
+    model, _ = evpipe.validate(cfg)
+    return {alias: getattr(model.parts[path.split(".")[0]], path.split(".")[1])
+            for alias, path in ALIASES.items() if alias not in variables}
 
 
 def _plain(value):

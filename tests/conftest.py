@@ -65,24 +65,3 @@ def postgres_schema() -> Iterator[str]:
         with engine.begin() as conn:
             conn.execute(sa.text(f"DROP SCHEMA {schema} CASCADE"))
         engine.dispose()
-
-
-def import_schema_pending() -> str | None:
-    """Why the imported FASTSim cars cannot validate yet, or None once the core reads them.
-
-    Only "unknown parameter" / "unknown motor" errors on the imported schema's keys count as
-    pending (docs/real_vehicles.md); any other validation error is a real failure.
-    """
-    import evpipe
-    from evpipe.errors import ConfigError
-    from evpipe.vehicles.fastsim_import import SCHEMA
-
-    try:
-        evpipe.validate(compose_cfg("vehicle=zoe_ze50"))
-    except ConfigError as exc:
-        message = str(exc)
-        key = message.split(":")[0].split("=")[0].rsplit(".", 1)[-1]
-        if ("unknown" in message and key in {k for keys in SCHEMA.values() for k in keys}):
-            return f"the simulation core does not read the imported-vehicle schema yet: {message}"
-        raise
-    return None

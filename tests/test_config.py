@@ -9,45 +9,35 @@ import pytest
 
 import evpipe
 from evpipe.components.base import ConfigError
-from tests.conftest import CONF, ROOT, compose_cfg, import_schema_pending
+from tests.conftest import CONF, ROOT, compose_cfg
 
 MULTI = {"scenario", "performance", "decision"}
 SKIP_GROUPS = {"experiment"}
 
 
 def _options():
-    pending = import_schema_pending()
+    """Every option of every group; an imported car's motor, battery and transmission within
+    that car (an imported drive without a torque limit needs the car's grip limit)."""
     for group in sorted(p for p in CONF.iterdir() if p.is_dir() and p.name not in SKIP_GROUPS):
         for option in sorted(group.glob("*.yaml")):
             value = f"[{option.stem}]" if group.name in MULTI else option.stem
-            imported = "Imported from FASTSim" in option.read_text()
-            marks = [pytest.mark.skip(reason=pending)] if imported and pending else []
-            yield pytest.param(f"{group.name}={value}", marks=marks)
+            imported = "Imported from FASTSim" in option.read_text() and group.name != "vehicle"
+            yield f"{group.name}={value}" + (f" vehicle={option.stem}" if imported else "")
 
 
 @pytest.mark.parametrize("override", list(_options()))
 def test_every_group_option_composes_and_validates(override, tmp_path):
-    extra = []
+    override, *extra = override.split()
     if override == "scenario=[csv]":
         trace = tmp_path / "trace.csv"
         trace.write_text("time_s,speed_kmh\n0,0\n10,36\n20,0\n")
-        extra = [f"scenario.csv.path={trace}"]
+        extra.append(f"scenario.csv.path={trace}")
     cfg = compose_cfg(override, *extra)
     model, scenarios = evpipe.validate(cfg)
     assert scenarios and model.parts["battery"].n_series >= 1
 
 
-def _experiments():
-    pending = import_schema_pending()
-    for path in sorted((CONF / "experiment").glob("*.yaml")):
-        on_import = any(f"/vehicle: {car.stem}" in path.read_text()
-                        for car in (CONF / "vehicle").glob("*.yaml")
-                        if "Imported from FASTSim" in car.read_text())
-        marks = [pytest.mark.skip(reason=pending)] if on_import and pending else []
-        yield pytest.param(path.stem, marks=marks)
-
-
-@pytest.mark.parametrize("experiment", list(_experiments()))
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml")))
 def test_every_experiment_composes(experiment):
     cfg = compose_cfg(f"+experiment={experiment}")
     evpipe.validate(cfg)

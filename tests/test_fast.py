@@ -61,7 +61,7 @@ def _nedc_codes(designs):
     m_eff = mass + params[:, P.motor_inertia_kg_m2] * k_g ** 2
     assert np.all(m_eff <= 1.2 * mass)  # one node pair spans every moving mass
     _, codes = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s, 0.0, 0.0,
-                                soc_pts, ocv_pts, mass, 1.2 * mass)
+                                soc_pts, ocv_pts, mass, 1.2 * mass, model.tables, model.tabled)
     return codes
 
 

@@ -122,7 +122,8 @@ def test_a_finished_design_stays_out_of_the_closed_form_pass():
     S[K.L.calm] = 10 * K.STEADY_STEPS  # settled at standstill on a zero tail...
     for live, expected in ((1.0, (1, 0, 1)), (0.0, (0, 1, 0))):  # ... deferred while live
         S[K.L.live] = live
-        counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.1, 10.0, 0, 10)
+        counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.1, 10.0, 0, 10,
+                                  model.tables, False)
         assert counts == expected  # (live, inert, off)
 
 

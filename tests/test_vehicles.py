@@ -12,7 +12,7 @@ from evpipe.errors import ConfigError
 from evpipe.vehicles.__main__ import main
 from evpipe.vehicles.fastsim_import import translate
 from evpipe.vehicles.write import write
-from tests.conftest import CONF, compose_cfg, import_schema_pending, needs_extra
+from tests.conftest import CONF, compose_cfg, needs_extra
 
 SHIPPED = {"zoe_ze50": "2022_Renault_Zoe_ZE50_R135.yaml",
            "model3_rwd": "2022 Tesla Model 3 RWD thrml.yaml",
@@ -104,7 +104,7 @@ def test_unknown_and_thermal_fields_are_listed_not_dropped(tmp_path, capsys):
     source = tmp_path / "car.yaml"
     source.write_text(yaml.safe_dump(data))
     status = main(["import", str(source), "--conf-dir", str(tmp_path / "conf")])
-    assert status == (1 if import_schema_pending() else 0)  # 1: written, does not validate
+    assert status == 0  # written and valid
     printed = capsys.readouterr().out
     assert "unsupported (not simulated): 2" in printed and "spoiler_angle_degrees" in printed
     header = (tmp_path / "conf" / "vehicle" / "test_car_40.yaml").read_text()
@@ -179,11 +179,9 @@ def test_vehicle_selects_the_whole_shipped_car(name):
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_cars_validate(name):
-    pending = import_schema_pending()
-    if pending:
-        pytest.skip(pending)
     import evpipe
-    evpipe.validate(compose_cfg(f"vehicle={name}"))
+    model, _ = evpipe.validate(compose_cfg(f"vehicle={name}"))
+    assert model.parts["motor"].kind == "efficiency_map" and model.energy_store
 
 
 @needs_extra("peers", "fastsim")

@@ -10,9 +10,14 @@ from typing import Any
 from evpipe.errors import ConfigError
 
 
-def param(default: float, low: float, high: float, unit: str, doc: str, integer: bool = False):
-    """A numeric parameter with its unit, allowed closed range and one-line doc."""
-    meta = {"low": low, "high": high, "unit": unit, "doc": doc, "integer": integer}
+def param(default: float, low: float, high: float, unit: str, doc: str, integer: bool = False,
+          none: float | None = None):
+    """A numeric parameter with its unit, allowed closed range and one-line doc.
+
+    `none`: the value a config's `null` stands for (e.g. `math.inf` for "no limit"); without it
+    null is refused.
+    """
+    meta = {"low": low, "high": high, "unit": unit, "doc": doc, "integer": integer, "none": none}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -23,9 +28,13 @@ def numeric_fields(cls) -> list[dataclasses.Field]:
 
 def check_value(key: str, value: Any, meta: Mapping) -> float:
     """Return `value` as float if it lies in the declared range, else raise a one-line error."""
+    if value is None and meta.get("none") is not None:
+        return meta["none"]
     kind = "an integer" if meta["integer"] else "a number"
     low, high = _bound(meta["low"]), _bound(meta["high"])
     allowed = f"must be {kind} in [{low}, {high}] {meta['unit']}".rstrip()
+    if meta.get("none") is not None:
+        allowed += " or null"
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{key}={value!r}: {allowed}")
     if meta["integer"] and float(value) != int(value):
@@ -53,7 +62,7 @@ def build_component(cls, section: str, values: Mapping):
         meta = fields[name].metadata
         if "low" in meta:
             value = check_value(f"{section}.{name}", value, meta)
-            value = int(value) if meta["integer"] else value
+            value = int(value) if meta["integer"] and math.isfinite(value) else value
         kwargs[name] = value
     obj = cls(**kwargs)
     check = getattr(obj, "check", None)

@@ -18,12 +18,22 @@ class Vehicle:
     rolling_coefficient: float = param(0.013, 0.0, 0.5, "-", "rolling resistance coefficient C_ro")
     air_density_kg_m3: float = param(1.2, 0.5, 2.0, "kg/m3", "air density rho")
     gravity_mps2: float = param(9.81, 9.0, 10.5, "m/s2", "gravitational acceleration g")
+    aux_power_w: float = param(0.0, 0.0, 1e5, "W", "auxiliary load at the battery terminals, "
+                               "standstill included")
+    wheel_inertia_kg_m2: float = param(0.0, 0.0, 100.0, "kg.m2", "rotational inertia of one "
+                                       "wheel")
+    wheel_count: int = param(4, 0, 32, "", "wheels (of wheel_inertia_kg_m2 each)", integer=True)
+    traction_accel_max_mps2: float = param(
+        math.inf, 0.1, 30.0, "m/s2", "grip limit on the acceleration (null: none)",
+        none=math.inf)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def moving_mass_kg(mass_kg, inertia_kg_m2, ratio_per_m):
-    """Mass the tractive force accelerates: the car plus the rotor's inertia seen at the wheel."""
-    return mass_kg + inertia_kg_m2 * ratio_per_m * ratio_per_m
+def moving_mass_kg(mass_kg, inertia_kg_m2, ratio_per_m, wheels_kg_m2, wheel_radius_m):
+    """Mass the tractive force accelerates: the car, the rotor's inertia seen at the wheel
+    (ratio_per_m = R_g / r_w) and the wheels' inertia wheels_kg_m2 / r_w^2."""
+    return (mass_kg + inertia_kg_m2 * ratio_per_m * ratio_per_m
+            + wheels_kg_m2 / (wheel_radius_m * wheel_radius_m))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -55,6 +65,13 @@ def road_load_n(speed_mps, static_n, aero_kg_m):
     """Rolling, grade and aerodynamic resistance M g (Crr cos a + sin a) + rho A Cd v^2 / 2 [N],
     from its static part (`static_load_n`) and aerodynamic coefficient (`aero_coeff_kg_m`)."""
     return static_n + aero_kg_m * speed_mps * speed_mps
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def traction_force_max_n(m_eff_kg, accel_max_mps2, road_load_n):
+    """Largest tractive force the tyres transmit: the one that accelerates the car at the grip
+    limit against the road load (FASTSim's v1 <= v0 + a_max dt) [N]; infinite without a limit."""
+    return m_eff_kg * accel_max_mps2 + road_load_n
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -66,6 +66,7 @@ from evpipe.sim.step import (
     step_flows_w,
     terminal_speed_mps,
     time_at_s,
+    traction_nm,
 )
 
 #: Sub-steps per electrical period at wmax and per (L - M) / R: the automatic sub-step is
@@ -110,30 +111,34 @@ def _phase_sines(theta):
 
 
 @njit(cache=True)
-def _battery_limits_w(p, voc):
+def _battery_limits_w(p, voc, soc):
     """Largest motor-side drive and charge powers the battery allows at OCV voc [W]."""
-    pc, eta_inv = pack_of(p), p[P.inverter_efficiency]
-    return drive_power_max_w(pc, eta_inv, voc), charge_power_max_w(pc, 1.0 / eta_inv, voc)
+    pc, eta_inv, aux = pack_of(p), p[P.inverter_efficiency], p[P.vehicle_aux_power_w]
+    return (drive_power_max_w(pc, eta_inv, voc, aux),
+            charge_power_max_w(pc, 1.0 / eta_inv, voc, soc, aux))
 
 
 @njit(cache=True)
-def _drive_max(p, wm, v_avail, p_drive_w):
-    return drive_torque_max_nm(motor_of(p, KIND_PHASOR), wm, v_avail, p_drive_w)
+def _drive_max(p, wm, v_avail, p_drive_w, t_grip, tabs):
+    """Drive envelope of the phasor reading, and the grip limit t_grip."""
+    return min(drive_torque_max_nm(motor_of(p, KIND_PHASOR), tabs, wm, v_avail, p_drive_w,
+                                   False), t_grip)
 
 
 @njit(cache=True)
-def _regen_max(p, wm, v, p_charge_w):
+def _regen_max(p, wm, v, p_charge_w, tabs):
     """Regeneration envelope of the phasor reading (incl. the deepest its equations allow)."""
     fade = regen_fade(v, inv_fade_speed(p[P.controller_regen_min_speed_mps]))
-    return fade * regen_torque_max_nm(motor_of(p, KIND_PHASOR), wm, p_charge_w)
+    return fade * regen_torque_max_nm(motor_of(p, KIND_PHASOR), tabs, wm, p_charge_w, False)
 
 
 @njit(cache=True)
 def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, out, trace,
-                  stride):
+                  stride, tabs):
     """Advance one design over the reference trace; fill `out` (and `trace`); return a code."""
     gc, pack, m_eff = gear_of(p), pack_of(p), moving_mass_of(p)
-    k_g, r_pack, inv_m_eff = gc.k_g, pack.r_pack, 1.0 / m_eff
+    k_g, inv_m_eff = gc.k_g, 1.0 / m_eff
+    aux, a_trac = p[P.vehicle_aux_power_w], p[P.vehicle_traction_accel_max_mps2]
     f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
     r, emf, poles = p[P.motor_resistance_ohm], p[P.motor_emf_nm_per_a], p[P.motor_pole_pairs]
     b_visc, eta_inv = p[P.motor_viscous_nm_s_per_rad], p[P.inverter_efficiency]
@@ -160,7 +165,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     voc = ns * np.interp(soc, soc_pts, ocv_pts)  # the cell table, as battery.open_circuit_v
     for k in range(n):
         voc = ns * np.interp(soc, soc_pts, ocv_pts)
-        p_drive, p_charge = _battery_limits_w(p, voc)
+        p_drive, p_charge = _battery_limits_w(p, voc, soc)
         v_avail = p[P.inverter_modulation_max] * voc / 2.0
         wm0 = k_g * v
         err = ref[k] - v
@@ -169,7 +174,9 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
             f_dem = m_eff * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + b_visc * wm0
-            saturated = (drive_saturated(t_req, _drive_max(p, wm0, v_avail, p_drive), err)
+            grip0 = traction_nm(gc, m_eff, a_trac, road_load_n(v, f_static, aero_k), b_visc * wm0)
+            saturated = (drive_saturated(t_req, _drive_max(p, wm0, v_avail, p_drive, grip0, tabs),
+                                         err)
                          or braking_saturated(a_cmd, brake_max, err))
             integ = integrated(integ, err, dt, saturated)
         e_prev = err
@@ -178,12 +185,14 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
         for j in range(nsub):
             wm = k_g * v
             drag_nm = b_visc * wm
+            f_res = road_load_n(v, f_static, aero_k)
+            t_max = _drive_max(p, wm, v_avail, p_drive,
+                               traction_nm(gc, m_eff, a_trac, f_res, drag_nm), tabs)
             if full_demand:
-                t_dem = _drive_max(p, wm, v_avail, p_drive)
+                t_dem = t_max
             else:
-                t_dem = split_torque_nm(shaft_torque_nm(gc, f_dem) + drag_nm,
-                                        _drive_max(p, wm, v_avail, p_drive),
-                                        _regen_max(p, wm, v, p_charge))
+                t_dem = split_torque_nm(shaft_torque_nm(gc, f_dem) + drag_nm, t_max,
+                                        _regen_max(p, wm, v, p_charge, tabs))
             x = poles * wm * l_diff
             vph = phase_amplitude_v(t_dem, wm, emf, r, r * r + x * x, v_avail)
             pe = vph * (s0 * ia + s1 * ib + s2 * ic)  # eq. (12), v . i
@@ -194,7 +203,6 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             f_fb = 0.0
             if not full_demand:
                 f_fb = min(f_dem - wheel_force_n(gc, t_dem - drag_nm), 0.0)
-            f_res = road_load_n(v, f_static, aero_k)
             v_new = speed_after_mps(v, h, f_motor + f_fb - f_res, inv_m_eff)
             wm_mid = k_g * (0.5 * (v + v_new))
             # Electrical angle and currents over the sub-step (inverter voltage held, EMF moving).
@@ -213,14 +221,14 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             ic = a_d * (ic - i_m) + b_d * (uc0 + uc1 - u_m) + i_m_new
             s0, s1, s2 = n0, n1, n2
             # Battery and energy accounts, as in the forward kernel (pe is the motor's power).
-            p_term = battery_power_w(pe, eta_inv, 1.0 / eta_inv)
-            current = current_for_power_a(pack, p_term, voc)
+            p_term = battery_power_w(pe, eta_inv, 1.0 / eta_inv) + aux
+            current = current_for_power_a(pack, p_term, voc, pack.eta, pack.inv_eta)
             if not math.isfinite(current):
                 code = FAIL_POWER
                 break
             soc = soc_after(soc, current, h, pack.inv_capacity_as)
-            flows = step_flows_w(voc, current, r_pack, p_term, pe, t_em, drag_nm, f_motor,
-                                 wm_mid, v, v_new, inv_h, m_eff, roll_n, grade_n, f_res)
+            flows = step_flows_w(voc, current, p_term, aux, pe, t_em, drag_nm, f_motor, wm_mid,
+                                 v, v_new, inv_h, m_eff, roll_n, grade_n, f_res)
             add_flows(acc, 0, 1, flows, h)
             sum_p += p_term
             sum_i += current
@@ -232,7 +240,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
                 out[O.t_100kmh_s] = time_at_s(KMH_100, t0, h, v, v_new)
             v = v_new
             out[O.v_max_reached_mps] = max(out[O.v_max_reached_mps], v)
-            code = state_failure(v, soc)
+            code = state_failure(v, soc, pack.soc_min)
             if code:
                 break
         # Step values: the peak is taken on step means, like the forward kernel's per-step power.
@@ -259,12 +267,13 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     out[O.soc_end] = soc
     out[O.ke_end_j] = kinetic_energy_j(m_eff, v)
     if full_demand:
-        out[O.v_terminal_mps] = terminal_speed_mps(p, KIND_PHASOR, voc, grade)
+        out[O.v_terminal_mps] = terminal_speed_mps(p, KIND_PHASOR, voc, grade, tabs)
     return code
 
 
 @njit(cache=True, parallel=True)
-def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace, stride):
+def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace, stride,
+           tabs):
     n = params.shape[0]
     out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
@@ -273,7 +282,7 @@ def _batch(params, nsub, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_tr
     for i in prange(n):
         tr = traces[i] if n_trace > 0 else empty
         codes[i] = _simulate_one(params[i], ref, dt, nsub[i], grade, v0, full_demand, soc_pts,
-                                 ocv_pts, out[i], tr, stride)
+                                 ocv_pts, out[i], tr, stride, tabs)
     return out, codes, traces
 
 
@@ -301,15 +310,16 @@ def check_params(params: np.ndarray) -> None:
 
 
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
-                   stride, per_period: float = SUBSTEPS_PER_PERIOD,
+                   stride, tabs, tabled, per_period: float = SUBSTEPS_PER_PERIOD,
                    per_tau: float = SUBSTEPS_PER_TAU):
     """`kernel.simulate_batch` for motor kind pmsm_abc: same arguments, same result arrays.
 
-    `params` is in the forward kernel's PARAMS order; `kind` is accepted for the same signature.
+    `params` is in the forward kernel's PARAMS order; `kind` and `tabled` are accepted for the
+    same signature (a three-phase motor on a cell pack looks nothing up).
     """
-    del kind
+    del kind, tabled
     p = np.ascontiguousarray(params, dtype=float)
     check_params(p)
     nsub = substeps(p, dt, per_period, per_tau)
     return _batch(p, nsub, np.asarray(ref, float), float(dt), float(grade), float(v0),
-                  bool(full_demand), soc_pts, ocv_pts, int(n_trace), int(stride))
+                  bool(full_demand), soc_pts, ocv_pts, int(n_trace), int(stride), tabs)

@@ -18,13 +18,14 @@ from evpipe.scenarios import spec as scenario_spec
 from evpipe.sim import fast
 from evpipe.sim.layout import OUTPUTS, TRACES, P
 from evpipe.sim.params import ALIASES, Model, build_model, canonical, param_matrix
-from evpipe.sim.step import FAIL_DEPLETED, FAIL_NONFINITE, FAIL_POWER
+from evpipe.sim.step import FAIL_DEPLETED, FAIL_NONFINITE, FAIL_POWER, FAIL_SOC_MIN
 from evpipe.sim.strategies import STRATEGIES, strategy_for
 
 FAIL_REASONS = {
     FAIL_NONFINITE: "simulation diverged (non-finite speed or state of charge)",
     FAIL_DEPLETED: "battery depleted (state of charge reached 0)",
     FAIL_POWER: "battery cannot deliver the demanded power (beyond its maximum power point)",
+    FAIL_SOC_MIN: "battery depleted (state of charge reached battery.soc_min)",
 }
 _SIM_SECTIONS = ("vehicle", "cell", "battery", "inverter", "motor", "transmission", "controller",
                  "scenario", "performance", "sim")
@@ -124,7 +125,7 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
         name = strategy_for(model.motor_kind, path, want_trace)
         compile_notice(name)
         out, scen_codes, tr = STRATEGIES[name](params, model.motor_kind, scen, soc_pts, ocv_pts,
-                                               n_trace, stride)
+                                               model.tables, model.tabled, n_trace, stride)
         for code in np.unique(scen_codes[scen_codes > 0]):
             hit = (scen_codes == code) & (codes == 0)
             reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
@@ -159,12 +160,13 @@ def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) 
     """Kernel outputs -> the output contract's metrics for one scenario (km/h, kW at the edge)."""
     o = {name: out[:, i] for i, name in enumerate(OUTPUTS)}
     dist_km = o["distance_m"] / 1000.0
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # failed designs: no steps, no km
         per_km = np.where(dist_km > 0, 1.0 / dist_km, np.nan) / 3600.0
+        rms_error = np.sqrt(o["sum_sq_error"] / o["n_error"])
     values = {
         "distance_km": dist_km,
         "max_speed_error_kmh": o["max_abs_error_mps"] * 3.6,
-        "rms_speed_error_kmh": np.sqrt(o["sum_sq_error"] / o["n_error"]) * 3.6,
+        "rms_speed_error_kmh": rms_error * 3.6,
         "soc_end": o["soc_end"],
         "soc_drop": params[:, P.battery_soc_init] - o["soc_end"],
         "energy_wh_per_km": o["e_terminal_j"] * per_km,

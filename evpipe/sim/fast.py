@@ -6,7 +6,8 @@ the design only through its moving mass m_eff. Two node trajectories, at the bat
 largest 1 / m_eff, carry every design by linear interpolation in 1 / m_eff (off by ~1e-9 m/s over
 NEDC). With the speed known, every step of a design is a recurrence-free quasi-static pass: demand
 torque, check against precomputed envelope bounds, regen limit, electrical powers; the SoC moves
-once per block of steps at the block's OCV. Standstill steps without demand are dropped.
+once per block of steps at the block's OCV. Standstill steps without demand are dropped (unless
+an auxiliary load draws power there).
 
 A design whose demand reaches its drive envelope anywhere cannot follow the trajectory: it is
 flagged and simulated by the forward kernel. Performance tests (full demand, or a constant
@@ -44,9 +45,12 @@ from evpipe.sim.layout import OUTPUTS, O, P
 from evpipe.sim.step import (
     FAIL_DEPLETED,
     FAIL_POWER,
+    FAIL_SOC_MIN,
     FLOWS,
     add_flows,
+    battery_efficiency,
     drive_limit_nm,
+    envelope_span_rad_s,
     flows_to_outputs,
     gear_of,
     loads_of,
@@ -56,6 +60,9 @@ from evpipe.sim.step import (
     pack_of,
     regen_limit_nm,
     step_flows_w,
+    traction_limit_nm,
+    traction_nm,
+    viscous_of,
 )
 
 PATHS = ("fast", "forward")
@@ -85,24 +92,29 @@ def _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k):
 
 
 @njit(cache=True, error_model="numpy")
-def envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen):
-    """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, wmax].
+def envelope_bounds(p, kind, grade, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive, regen, tabs):
+    """Lower bounds of the drive and regen envelopes on the motor-speed cells of [0, span]
+    (`envelope_span_rad_s`).
 
-    Cell i is (i - 1, i] * wmax / NG. The drive envelope falls with speed and rises with the OCV;
-    the regen one is rising-then-falling in the OCV and falling with speed or (phasor reading)
-    rising-then-falling in it. So the drive value at the cell's top speed, and the regen values at
+    Cell i is (i - 1, i] * span / NG. The motor's drive envelope falls with speed and rises with
+    the OCV, the grip limit rises with speed; the regen one is rising-then-falling in the OCV,
+    falls with the SoC and falls with speed or (phasor reading) rises then falls in it. So the
+    drive value at the cell's top speed with the grip's at its bottom, and the regen values at
     both ends of the cell, at the ends of the SoC range, bound the envelopes for any speed in the
     cell and SoC in range. A demand inside the bound needs no envelope evaluation; the margin
     absorbs round-off.
     """
     voc_lo = _pack_ocv(p, soc_lo, soc_pts, ocv_pts, ocv_k)
     voc_hi = _pack_ocv(p, soc_hi, soc_pts, ocv_pts, ocv_k)
-    dw = p[P.motor_speed_max_rad_s] / NG
+    dw = envelope_span_rad_s(p) / NG
+    inv_k_g = p[P.transmission_wheel_radius_m] / p[P.transmission_gear_ratio]
     regen_prev = 0.0
     for i in range(NG + 1):
         w = i * dw
-        drive[i] = drive_limit_nm(p, kind, w, voc_lo) * (1.0 - 1e-9)
-        regen_top = min(regen_limit_nm(p, kind, w, voc_lo), regen_limit_nm(p, kind, w, voc_hi))
+        grip = traction_limit_nm(p, kind, max(i - 1, 0) * dw * inv_k_g, grade)
+        drive[i] = min(drive_limit_nm(p, kind, w, voc_lo, tabs), grip) * (1.0 - 1e-9)
+        regen_top = min(regen_limit_nm(p, kind, w, voc_lo, soc_lo, tabs),
+                        regen_limit_nm(p, kind, w, voc_hi, soc_hi, tabs))
         regen[i] = (regen_top if i == 0 else min(regen_top, regen_prev)) * (1.0 - 1e-9)
         regen_prev = regen_top
 
@@ -141,13 +153,14 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
 
 
 @njit(cache=True, error_model="numpy")
-def _active_steps(speed_a, speed_b, accel_a, accel_b):
-    """Steps where either node moves or demands traction (standstill without demand is inert)."""
+def _active_steps(speed_a, speed_b, accel_a, accel_b, every):
+    """Steps where either node moves or demands traction (standstill without demand is inert);
+    `every` step when an auxiliary load draws power at standstill too."""
     n = accel_a.shape[0]
     keep = np.empty(n, dtype=np.bool_)
     for k in range(n):
         moving = max(speed_a[k], speed_a[k + 1], speed_b[k], speed_b[k + 1]) > 0.0
-        keep[k] = moving or max(accel_a[k], accel_b[k]) > 0.0
+        keep[k] = every or moving or max(accel_a[k], accel_b[k]) > 0.0
     return np.nonzero(keep)[0]
 
 
@@ -172,37 +185,41 @@ def _demand_frontier(speed_a, speed_b, accel_a, accel_b):
 
 
 @njit(cache=True, error_model="numpy")
-def _surely_saturates(p, kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
+def _surely_saturates(p, kind, grade, soc_pts, ocv_pts, ocv_k, front_v, front_a, tabs):
     """True when the drive envelope, even at the pass's highest OCV, misses a frontier point."""
     gc, m_eff = gear_of(p), moving_mass_of(p)
     soc = min(p[P.battery_soc_init] + SOC_BAND, 1.0)
     voc = _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k)
     for q in range(front_v.shape[0]):
         wm = gc.k_g * front_v[q]
-        t_req = shaft_torque_nm(gc, m_eff * front_a[q]) + p[P.motor_viscous_nm_s_per_rad] * wm
-        if t_req > drive_limit_nm(p, kind, wm, voc):
+        t_req = shaft_torque_nm(gc, m_eff * front_a[q]) + viscous_of(p, kind) * wm
+        t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
+                    traction_limit_nm(p, kind, front_v[q], grade))
+        if t_req > t_max:
             return True
     return False
 
 
 @njit(cache=True, error_model="numpy")
-def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_a, stats_b, out):
+def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_a, stats_b, out,
+               tabs, tabled):
     """Quasi-static pass of one design along the interpolated trajectory; fill `out`, return code.
 
     `nodes` rows: speed at step start, its node difference, speed at step end, its difference,
     acceleration demand, its difference (active steps only); w: the design's interpolation weight.
     """
     gc, m, pack, m_eff = gear_of(p), motor_of(p, kind), pack_of(p), moving_mass_of(p)
-    k_g, r_pack = gc.k_g, pack.r_pack
+    k_g = gc.k_g
     f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
     fade_k = inv_fade_speed(p[P.controller_regen_min_speed_mps])
-    b_visc = p[P.motor_viscous_nm_s_per_rad]
+    b_visc, aux = viscous_of(p, kind), p[P.vehicle_aux_power_w]
+    a_trac = p[P.vehicle_traction_accel_max_mps2]
     eta_inv, inv_eta_inv, inv_dt = p[P.inverter_efficiency], 1.0 / p[P.inverter_efficiency], \
         1.0 / dt
     soc = p[P.battery_soc_init]
     j = ocv_segment(soc, soc_pts, 0)
     drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
-    inv_dw = NG / p[P.motor_speed_max_rad_s]
+    inv_dw = NG / envelope_span_rad_s(p)
     soc_lo, soc_hi = 1.0, 0.0
     acc = np.zeros(len(FLOWS))
     p_peak = 0.0
@@ -212,7 +229,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
         voc = open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k, j)
         if not soc_lo <= soc <= soc_hi:
             soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
-            envelope_bounds(p, kind, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb, regen_lb)
+            envelope_bounds(p, kind, grade, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb,
+                            regen_lb, tabs)
         charge = 0.0
         for q in range(b0, min(b0 + BLOCK, n_act)):
             v = nodes[0, q] + w * nodes[1, q]
@@ -222,22 +240,25 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
             drag_nm = b_visc * wm
             t_req = shaft_torque_nm(gc, f_dem) + drag_nm
             t_em = t_req
+            f_res = road_load_n(v, f_static, aero_k)
             cell = min(int(wm * inv_dw) + 1, NG)
             if t_req > drive_lb[cell]:
-                if t_req > drive_limit_nm(p, kind, wm, voc) * (1.0 - DRIVE_MARGIN):
+                t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
+                            traction_nm(gc, m_eff, a_trac, f_res, drag_nm))
+                if t_req > t_max * (1.0 - DRIVE_MARGIN):
                     return NEEDS_FORWARD
             elif t_req < 0.0:
                 fade = regen_fade(v, fade_k)
                 if -t_req > regen_lb[cell] * fade:
-                    t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc) * fade)
+                    t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc, soc, tabs) * fade)
             f_motor = wheel_force_n(gc, t_em - drag_nm)
             wm_mid = k_g * (0.5 * (v + v_new))
-            p_motor = electrical_power_w(m, t_em, wm_mid)
-            p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv)
-            current = current_for_power_a(pack, p_term, voc)
-            f_res = road_load_n(v, f_static, aero_k)
+            p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
+            p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux
+            eta_b, inv_eta_b = battery_efficiency(pack, tabs, p_term, tabled)
+            current = current_for_power_a(pack, p_term, voc, eta_b, inv_eta_b)
             charge += current * dt
-            flows = step_flows_w(voc, current, r_pack, p_term, p_motor, t_em, drag_nm, f_motor,
+            flows = step_flows_w(voc, current, p_term, aux, p_motor, t_em, drag_nm, f_motor,
                                  wm_mid, v, v_new, inv_dt, m_eff, roll_n, grade_n, f_res)
             add_flows(acc, 0, 1, flows, dt)
             p_peak = max(p_peak, p_term)
@@ -246,6 +267,8 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
         soc = soc_after(soc, charge, 1.0, pack.inv_capacity_as)
         if soc <= 0.0:
             return FAIL_DEPLETED
+        if soc <= pack.soc_min:
+            return FAIL_SOC_MIN
     stat = stats_a + w * (stats_b - stats_a)
     out[:] = 0.0
     flows_to_outputs(acc, 0, 1, out)
@@ -259,7 +282,7 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
+def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, tabs, tabled):
     """Quasi-static pass of designs with m_eff in [m_a, m_b] over a tracked trace.
 
     Every row must share the TRAJECTORY_PARAMS of row 0. Returns (outputs, codes); codes
@@ -274,7 +297,8 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
     for node, m_node in enumerate((m_a, m_b)):
         pid_trajectory(params[0], ref, dt, grade, v0, m_node, speed[node], accel[node],
                        stats[node])
-    act = _active_steps(speed[0], speed[1], accel[0], accel[1])
+    act = _active_steps(speed[0], speed[1], accel[0], accel[1],
+                        params[:, P.vehicle_aux_power_w].max() > 0.0)
     nodes = np.empty((6, act.shape[0]))
     for q in range(act.shape[0]):
         k = act[q]
@@ -287,12 +311,13 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b):
     du = u_hi - u_lo
     front_v, front_a = _demand_frontier(speed[0], speed[1], accel[0], accel[1])
     for i in prange(n):
-        if _surely_saturates(params[i], kind, soc_pts, ocv_pts, ocv_k, front_v, front_a):
+        if _surely_saturates(params[i], kind, grade, soc_pts, ocv_pts, ocv_k, front_v, front_a,
+                             tabs):
             codes[i] = NEEDS_FORWARD
             continue
         w = (u[i] - u_lo) / du
         codes[i] = _cycle_one(params[i], kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w,
-                              stats[0], stats[1], out[i])
+                              stats[0], stats[1], out[i], tabs, tabled)
     return out, codes
 
 
@@ -302,14 +327,15 @@ def steady_from(ref: np.ndarray) -> int:
     return int(changes[-1]) + 1 if changes.size else 0
 
 
-def _forward(params, kind, scen, soc_pts, ocv_pts):
+def _forward(params, kind, scen, soc_pts, ocv_pts, tabs, tabled):
     out, codes, _ = K.simulate_batch(
         params, kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad, scen.speed_init_mps,
-        scen.full_demand, soc_pts, ocv_pts, 0, 1, steady_from(scen.speed_ref_mps))
+        scen.full_demand, soc_pts, ocv_pts, 0, 1, tabs, tabled, steady_from(scen.speed_ref_mps))
     return out, codes
 
 
-def simulate_scenario(params, kind, scen, soc_pts, ocv_pts) -> tuple[np.ndarray, np.ndarray]:
+def simulate_scenario(params, kind, scen, soc_pts, ocv_pts, tabs,
+                      tabled) -> tuple[np.ndarray, np.ndarray]:
     """One scenario on the fast path: (outputs, codes) in the forward kernel's layout.
 
     Tracked traces (cycles, grade holds) take the quasi-static pass when the batch shares its
@@ -317,7 +343,7 @@ def simulate_scenario(params, kind, scen, soc_pts, ocv_pts) -> tuple[np.ndarray,
     """
     shared = (params[:, TRAJECTORY_PARAMS] == params[0, TRAJECTORY_PARAMS]).all()
     if scen.full_demand or scen.kind == "max_speed" or not shared:
-        return _forward(params, kind, scen, soc_pts, ocv_pts)
+        return _forward(params, kind, scen, soc_pts, ocv_pts, tabs, tabled)
     m_ratio = moving_masses(params) / params[0, P.vehicle_mass_kg]
     node = np.floor((m_ratio - 1.0) / NODE_STEP)
     out = np.empty((len(params), len(OUTPUTS)))
@@ -327,8 +353,9 @@ def simulate_scenario(params, kind, scen, soc_pts, ocv_pts) -> tuple[np.ndarray,
         m_a, m_b = (params[0, P.vehicle_mass_kg] * (1.0 + NODE_STEP * x) for x in (g, g + 1))
         out[rows], codes[rows] = cycle_batch(
             params[rows], kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
-            scen.speed_init_mps, soc_pts, ocv_pts, m_a, m_b)
+            scen.speed_init_mps, soc_pts, ocv_pts, m_a, m_b, tabs, bool(tabled))
     redo = np.flatnonzero(codes == NEEDS_FORWARD)
     if redo.size:
-        out[redo], codes[redo] = _forward(params[redo], kind, scen, soc_pts, ocv_pts)
+        out[redo], codes[redo] = _forward(params[redo], kind, scen, soc_pts, ocv_pts, tabs,
+                                          tabled)
     return out, codes

@@ -49,6 +49,7 @@ from evpipe.sim.step import (
     KMH_100,
     V10_S,
     add_flows,
+    battery_efficiency,
     drive_nm,
     flows_to_outputs,
     gear_of,
@@ -63,6 +64,8 @@ from evpipe.sim.step import (
     step_flows_w,
     terminal_speed_mps,
     time_at_s,
+    traction_nm,
+    viscous_of,
 )
 
 # A state counts as settled when the controller is frozen and the speed changes by less than
@@ -82,7 +85,8 @@ W = 16  # designs per group
 LANE_VARS = (
     GearConsts._fields + MotorConsts._fields[1:] + PackConsts._fields
     + ("m_eff", "inv_m_eff", "f_static", "roll_n", "grade_n", "aero_k", "eta_inv",
-       "inv_eta_inv", "mod_max", "b_visc", "kp", "ki", "kd", "brake_max", "inv_fade", "ns")
+       "inv_eta_inv", "mod_max", "b_visc", "kp", "ki", "kd", "brake_max", "inv_fade", "ns",
+       "aux", "a_trac")
     + ("v", "soc", "integ", "e_prev", "calm", "live", "code", "step", "seg_lo", "seg_hi",
        "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc")
     + FLOWS + ("max_err", "sse", "n_err", "p_peak", "v_max_reached")
@@ -111,7 +115,8 @@ def _lane_motor(S, l, kind):
 def _lane_pack(S, l):
     return PackConsts(S[L.r_pack + l], S[L.inv_r_pack + l], S[L.inv_2r + l],
                       S[L.i_dis_max + l], S[L.v_min + l], S[L.i_chg_max + l], S[L.v_max + l],
-                      S[L.inv_capacity_as + l])
+                      S[L.inv_capacity_as + l], S[L.soc_min + l], S[L.soc_max + l],
+                      S[L.eta + l], S[L.inv_eta + l], S[L.inv_energy_wh + l])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -123,7 +128,7 @@ def _lane_ocv(S, l, soc):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-             chunks):
+             chunks, tabs, tabled):
     """One step of every live lane (the vectorised loop); count live, inert and off lanes.
 
     A lane is at its own step KL: ahead of k only once it advanced in closed form, which it may
@@ -136,7 +141,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
     `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
     settled on the tail is deferred: not committed, left for the caller to advance in closed
     form one lane at a time. Computed in every lane, the closed form would cost a third of
-    every step.
+    every step. `tabled`, also a constant, keeps the table lookups (efficiency map, battery
+    efficiency against C-rate) in the copies that need them only.
     """
     n_live = n_inert = n_off = 0
     for l in range(lo, hi):
@@ -147,11 +153,14 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         m, pc, gc = _lane_motor(S, l, kind), _lane_pack(S, l), _lane_gear(S, l)
         eta_inv, inv_eta_inv = S[L.eta_inv + l], S[L.inv_eta_inv + l]
         v, soc, integ, e_prev = S[L.v + l], S[L.soc + l], S[L.integ + l], S[L.e_prev + l]
+        aux = S[L.aux + l]
         voc = _lane_ocv(S, l, soc)
         wm = gc.k_g * v
         drag_nm = S[L.b_visc + l] * wm
         err = err_ref - v
-        t_drive = drive_nm(m, pc, eta_inv, S[L.mod_max + l], wm, voc)
+        f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
+        t_drive = min(drive_nm(m, pc, tabs, eta_inv, S[L.mod_max + l], wm, voc, aux, tabled),
+                      traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
         if full_demand:
             t_em = t_drive
             f_fb = 0.0
@@ -162,7 +171,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
                                 e_prev, inv_dt)
             f_dem = S[L.m_eff + l] * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + drag_nm
-            t_regen = regen_nm(m, pc, inv_eta_inv, wm, voc) * regen_fade(v, S[L.inv_fade + l])
+            t_regen = regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux, tabled) \
+                * regen_fade(v, S[L.inv_fade + l])
             t_em = split_torque_nm(t_req, t_drive, t_regen)
             saturated = (drive_saturated(t_req, t_drive, err)
                          or braking_saturated(a_cmd, brake_max, err))
@@ -170,12 +180,12 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             integ = integrated(integ, err, dt, saturated)
             frozen = saturated or abs(err) <= STEADY_ERR
         f_motor = wheel_force_n(gc, t_em - drag_nm)
-        f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
         v_new = speed_after_mps(v, dt, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
         wm_mid = gc.k_g * (0.5 * (v + v_new))
-        p_motor = electrical_power_w(m, t_em, wm_mid)
-        p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv)
-        current = current_for_power_a(pc, p_term, voc)
+        p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
+        p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux
+        eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
+        current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
         settled = frozen and -STEADY_DOWN_MPS2 * dt <= v_new - v <= STEADY_UP_MPS2 * dt
         calm = S[L.calm + l] + 1.0 if settled else 0.0
         steps = 1.0
@@ -190,7 +200,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             if S[L.seg_lo + l] <= soc_mid < S[L.seg_hi + l]:
                 steps = chunk
                 voc = _lane_ocv(S, l, soc_mid)
-                current = current_for_power_a(pc, p_term, voc)
+                current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
         h = steps * dt
         # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
         # store is unconditional, a select of the new or the kept value.
@@ -199,9 +209,9 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         soc_new = soc_after(soc, current, h, inv_cap) if ok else soc
         v_end = v_new if ok else v
         # The flows of a step that is not committed count 0 times; its current may be NaN.
-        flows = step_flows_w(voc, current if ok else 0.0, pc.r_pack, p_term, p_motor, t_em,
-                             drag_nm, f_motor, wm_mid, v, v_new, inv_dt, S[L.m_eff + l],
-                             S[L.roll_n + l], S[L.grade_n + l], f_res)
+        flows = step_flows_w(voc, current if ok else 0.0, p_term, aux, p_motor, t_em, drag_nm,
+                             f_motor, wm_mid, v, v_new, inv_dt, S[L.m_eff + l], S[L.roll_n + l],
+                             S[L.grade_n + l], f_res)
         add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
         S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
@@ -232,7 +242,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         S[L.voc + l] = voc if live else voc0
         S[L.v_max_reached + l] = max(v_max, v_end)
         S[L.step + l] = kl + n_steps
-        fail = float(state_failure(v_end, soc_new))
+        fail = float(state_failure(v_end, soc_new, pc.soc_min))
         code = fail if ok else (FAIL_POWER if live and not defer else code0)
         S[L.code + l] = code
         done = not (ok or defer) or code != 0 or kl + steps >= n
@@ -241,31 +251,45 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         n_live += not done
         n_off += defer or (ok and not S[L.seg_lo + l] <= soc_new < S[L.seg_hi + l])
         n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
-                                         and e_prev == 0.0 and steps == 1.0 and kl == k)
+                                         and e_prev == 0.0 and steps == 1.0 and kl == k
+                                         and aux == 0.0)
     return n_live, n_inert, n_off
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
+def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                   tabs, tabled):
     """`_advance` of lanes 0..nl-1, vectorised; settled lanes are deferred (not committed).
 
-    One vector loop per demand mode: each drops the other's code (the PID and regen under full
-    demand, the V10 and t_0-100 records otherwise).
+    One vector loop per demand mode and table use: each drops the others' code (the PID and
+    regen under full demand, the V10 and t_0-100 records otherwise, table lookups without them).
     """
+    if tabled:
+        if full_demand:
+            return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                            False, tabs, True)
+        return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                        False, tabs, True)
     if full_demand:
         return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                        False)
-    return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, False)
+                        False, tabs, False)
+    return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, False,
+                    tabs, False)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n):
-    """`_advance` of lane l alone, with the closed-form advance of a settled state."""
+def _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+                     tabs):
+    """`_advance` of lane l alone, with the closed-form advance of a settled state.
+
+    Scalar code: the tables are looked up behind run-time tests (a batch without them reads
+    factors of exactly 1), so one copy per demand mode serves every batch.
+    """
     if full_demand:
         return _advance(S, l, l + 1, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from,
-                        n, True)
+                        n, True, tabs, True)
     return _advance(S, l, l + 1, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                    True)
+                    True, tabs, True)
 
 
 @njit(cache=True, error_model="numpy")
@@ -299,13 +323,16 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
     S[L.i_dis_max + l], S[L.v_min + l], S[L.i_chg_max + l], S[L.v_max + l] = (
         pc.i_dis_max, pc.v_min, pc.i_chg_max, pc.v_max)
     S[L.inv_capacity_as + l] = pc.inv_capacity_as
+    S[L.soc_min + l], S[L.soc_max + l], S[L.eta + l], S[L.inv_eta + l] = (
+        pc.soc_min, pc.soc_max, pc.eta, pc.inv_eta)
+    S[L.inv_energy_wh + l] = pc.inv_energy_wh
     m_eff = moving_mass_of(p)
     S[L.m_eff + l], S[L.inv_m_eff + l] = m_eff, 1.0 / m_eff
     S[L.f_static + l], S[L.roll_n + l], S[L.grade_n + l], S[L.aero_k + l] = loads_of(p, grade)
     eta_inv = p[P.inverter_efficiency]
     S[L.eta_inv + l], S[L.inv_eta_inv + l] = eta_inv, 1.0 / eta_inv
-    S[L.mod_max + l], S[L.b_visc + l] = p[P.inverter_modulation_max], \
-        p[P.motor_viscous_nm_s_per_rad]
+    S[L.mod_max + l], S[L.b_visc + l] = p[P.inverter_modulation_max], viscous_of(p, kind)
+    S[L.aux + l], S[L.a_trac + l] = p[P.vehicle_aux_power_w], p[P.vehicle_traction_accel_max_mps2]
     S[L.kp + l], S[L.ki + l], S[L.kd + l] = (
         p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd])
     S[L.brake_max + l] = p[P.controller_brake_decel_max_mps2]
@@ -319,7 +346,7 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
 
 
 @njit(cache=True, error_model="numpy")
-def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o):
+def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o, tabs):
     """Lane l's results in the OUTPUTS layout."""
     v = S[L.v + l]
     err = ref[ref.shape[0] - 1] - v
@@ -339,7 +366,7 @@ def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o):
     m_eff = S[L.m_eff + l]
     o[O.ke_start_j], o[O.ke_end_j] = kinetic_energy_j(m_eff, v0), kinetic_energy_j(m_eff, v)
     if full_demand:
-        o[O.v_terminal_mps] = terminal_speed_mps(p, kind, S[L.voc + l], grade)
+        o[O.v_terminal_mps] = terminal_speed_mps(p, kind, S[L.voc + l], grade, tabs)
 
 
 @njit(cache=True, error_model="numpy")
@@ -358,7 +385,7 @@ def _record(S, nl, trace, row, ref_k):
 
 @njit(cache=True, error_model="numpy")
 def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_k, out,
-           trace, stride, steady_from):
+           trace, stride, steady_from, tabs, tabled):
     """Simulate the designs of params (at most W rows) over ref; fill out and trace; codes."""
     nl = params.shape[0]
     S = np.zeros(len(LANE_VARS) * W)
@@ -373,12 +400,12 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
     while k < n:
         ref_k = ref[k]
         n_live, n_inert, n_off = _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail,
-                                                dt, 1.0 / dt, steady_from, n)
+                                                dt, 1.0 / dt, steady_from, n, tabs, tabled)
         if n_off:
             for l in range(nl):
                 if S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled on the tail
                     _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
-                                     steady_from, n)
+                                     steady_from, n, tabs)
                 if S[L.live + l] > 0.0 and not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
                     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
             n_live = 0
@@ -393,7 +420,7 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
             k = _skip_idle(S, nl, k, nxt[k - 1], dt, full_demand)
     codes = np.zeros(nl, dtype=np.int64)
     for l in range(nl):
-        _unload(S, l, params[l], kind, ref, dt, grade, v0, full_demand, out[l])
+        _unload(S, l, params[l], kind, ref, dt, grade, v0, full_demand, out[l], tabs)
         codes[l] = int(S[L.code + l])
     return codes
 
@@ -426,7 +453,7 @@ def next_nonzero(ref: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _simulate_groups(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
-                     n_trace, stride, steady_from):
+                     n_trace, stride, steady_from, tabs, tabled):
     n = params.shape[0]
     out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
@@ -436,19 +463,22 @@ def _simulate_groups(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts
         lo, hi = g * W, min(g * W + W, n)
         tr = traces[lo:hi] if n_trace > 0 else traces
         codes[lo:hi] = _group(params[lo:hi], kind, ref, nxt, dt, grade, v0, full_demand,
-                              soc_pts, ocv_pts, ocv_k, out[lo:hi], tr, stride, steady_from)
+                              soc_pts, ocv_pts, ocv_k, out[lo:hi], tr, stride, steady_from, tabs,
+                              tabled)
     return out, codes, traces
 
 
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
-                   stride, steady_from=NEVER):
+                   stride, tabs, tabled, steady_from=NEVER):
     """Simulate every row of `params` over `ref` (sampled every dt), W designs at a time.
 
-    `steady_from`: first step from which a settled state may be advanced in closed form (the
-    fast path); the default keeps the reference forward simulation step by step.
+    `tabs`, `tabled`: the batch tables and whether they are looked up (`Model.tables`,
+    `Model.tabled`). `steady_from`: first step from which a settled state may be advanced in
+    closed form (the fast path); the default keeps the reference forward simulation step by
+    step.
 
     Returns (outputs[N, len(OUTPUTS)], codes[N], traces[N or 0, n_trace, len(TRACES)]).
     """
     return _simulate_groups(np.ascontiguousarray(params, dtype=np.float64), kind, ref,
                             next_nonzero(ref).astype(np.int64), dt, grade, v0, full_demand,
-                            soc_pts, ocv_pts, n_trace, stride, steady_from)
+                            soc_pts, ocv_pts, n_trace, stride, steady_from, tabs, bool(tabled))

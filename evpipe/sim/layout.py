@@ -37,13 +37,13 @@ OUTPUTS = (
     "e_wheel_pos_j", "p_terminal_peak_w", "v_max_reached_mps", "v10_mps", "t_100kmh_s",
     "v_terminal_mps", "e_chemical_j", "e_internal_j", "e_inverter_j", "e_copper_j", "e_viscous_j",
     "e_gear_j", "e_rolling_j", "e_aero_j", "e_grade_j", "e_friction_brake_j", "ke_start_j",
-    "ke_end_j",
+    "ke_end_j", "e_aux_j",
 )
 O = layout("O", OUTPUTS)
 
 #: chemical energy = sum of these + kinetic energy change (the energy-balance identity).
 ENERGY_TERMS = ("e_internal_j", "e_inverter_j", "e_copper_j", "e_viscous_j", "e_gear_j",
-                "e_rolling_j", "e_aero_j", "e_grade_j", "e_friction_brake_j")
+                "e_rolling_j", "e_aero_j", "e_grade_j", "e_friction_brake_j", "e_aux_j")
 
 #: Channels of a trace row.
 TRACES = ("speed_ref_mps", "speed_mps", "soc", "current_a", "power_w", "torque_nm",

@@ -2,7 +2,8 @@
 
 A parameter row (the `P` layout) becomes the components' constants (`motor_of`, `pack_of`,
 `gear_of`, `loads_of`, `moving_mass_of`); the drive and regen envelopes combine the motor's
-limits with what the pack delivers through the inverter; `split_torque_nm` shares a torque demand
+limits with what the pack delivers through the inverter beside the auxiliary load, and the
+grip limit bounds the drive; `split_torque_nm` shares a torque demand
 between the motor and the friction brakes; `step_flows_w` gives every energy flow of a step,
 which `add_flows` books. The forward kernel (`kernel.py`), the fast path (`fast.py`) and the
 three-phase motor (`abc.py`) call these, so a change here changes all three.
@@ -14,8 +15,14 @@ import numpy as np
 from numba import njit
 
 from evpipe.components.battery import charge_limit_a, discharge_limit_a, pack_consts
-from evpipe.components.motor import drive_torque_max_nm, motor_consts, regen_torque_max_nm
-from evpipe.components.transmission import gear_consts, wheel_force_n
+from evpipe.components.motor import (
+    KIND_MAP,
+    drive_torque_max_nm,
+    motor_consts,
+    regen_torque_max_nm,
+)
+from evpipe.components.numerics import table_value
+from evpipe.components.transmission import gear_consts, shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import (
     aero_coeff_kg_m,
     grade_load_n,
@@ -23,11 +30,17 @@ from evpipe.components.vehicle import (
     road_load_n,
     rolling_load_n,
     static_load_n,
+    traction_force_max_n,
 )
 from evpipe.sim.layout import OUTPUTS, P
 
 # Failure codes (0 = ok); the Python side turns them into one-line reasons.
-FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER = 1, 2, 3
+FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER, FAIL_SOC_MIN = 1, 2, 3, 4
+#: The batch tables (`Model.tables`): the motor's drive and regeneration efficiency maps, the
+#: battery's efficiency factor against C-rate.
+TAB_DRIVE, TAB_REGEN, TAB_BATTERY = 0, 1, 2
+#: Without a motor speed limit, the envelopes are tabulated up to this car speed [m/s].
+ENVELOPE_SPEED_MAX_MPS = 100.0
 V10_S = 10.0  # V10 is the speed at this time [s] ...
 KMH_100 = 100.0 / 3.6  # ... and t_0-100 the time at this speed [m/s] (full demand only)
 
@@ -35,7 +48,7 @@ KMH_100 = 100.0 / 3.6  # ... and t_0-100 the time at this speed [m/s] (full dema
 #: speed), each booked as flow x step length into the output of the same name.
 FLOWS = ("e_chemical_j", "e_terminal_j", "e_internal_j", "e_inverter_j", "e_copper_j",
          "e_viscous_j", "e_gear_j", "e_wheel_pos_j", "e_rolling_j", "e_aero_j", "e_grade_j",
-         "e_friction_brake_j", "distance_m")
+         "e_friction_brake_j", "e_aux_j", "distance_m")
 #: The OUTPUTS column of each flow.
 FLOW_COLUMNS = tuple(OUTPUTS.index(name) for name in FLOWS)
 
@@ -51,12 +64,30 @@ def motor_of(p, kind):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def viscous_of(p, kind):
+    """Viscous loss coefficient B of a parameter row (none for a map: its efficiency has it)."""
+    return 0.0 if kind == KIND_MAP else p[P.motor_viscous_nm_s_per_rad]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def pack_of(p):
     """The `PackConsts` of a parameter row."""
     return pack_consts(p[P.battery_n_series], p[P.battery_n_parallel],
                        p[P.battery_internal_resistance_ohm], p[P.cell_current_max_a],
                        p[P.cell_charge_current_max_a], p[P.cell_voltage_min_v],
-                       p[P.cell_voltage_max_v], p[P.cell_capacity_ah])
+                       p[P.cell_voltage_max_v], p[P.cell_capacity_ah], p[P.battery_soc_min],
+                       p[P.battery_soc_max], p[P.battery_efficiency],
+                       p[P.battery_voltage_nominal_v])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def battery_efficiency(pc, tabs, p_term_w, tabled):
+    """One-way battery efficiency at terminal power p_term_w and its reciprocal: the pack's
+    constant times, where `tabled` (compile-time), the table's factor at the C-rate."""
+    if tabled:
+        eta = pc.eta * table_value(tabs[TAB_BATTERY], p_term_w * pc.inv_energy_wh)
+        return eta, 1.0 / eta
+    return pc.eta, pc.inv_eta
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -69,8 +100,10 @@ def gear_of(p):
 @njit(cache=True, error_model="numpy", inline="always")
 def moving_mass_of(p):
     """Moving mass of a parameter row [kg] (`vehicle.moving_mass_kg`)."""
-    k_g = p[P.transmission_gear_ratio] / p[P.transmission_wheel_radius_m]
-    return moving_mass_kg(p[P.vehicle_mass_kg], p[P.motor_inertia_kg_m2], k_g)
+    r_w = p[P.transmission_wheel_radius_m]
+    return moving_mass_kg(p[P.vehicle_mass_kg], p[P.motor_inertia_kg_m2],
+                          p[P.transmission_gear_ratio] / r_w,
+                          p[P.vehicle_wheel_inertia_kg_m2] * p[P.vehicle_wheel_count], r_w)
 
 
 @njit(cache=True, error_model="numpy")
@@ -94,42 +127,72 @@ def loads_of(p, grade):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def drive_power_max_w(pc, eta_inv, voc):
-    """Largest motor-side power the pack delivers through the inverter at OCV voc [W]."""
+def drive_power_max_w(pc, eta_inv, voc, aux_w):
+    """Largest motor-side power the pack delivers through the inverter at OCV voc, beside the
+    auxiliary load aux_w [W]."""
     i_dis = discharge_limit_a(pc, voc)
-    return eta_inv * (voc - i_dis * pc.r_pack) * i_dis
+    return eta_inv * max((voc - i_dis * pc.r_pack) * i_dis - aux_w, 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def charge_power_max_w(pc, inv_eta_inv, voc):
-    """Largest motor-side power the pack accepts through the inverter at OCV voc [W]."""
-    i_chg = charge_limit_a(pc, voc)
-    return (voc + i_chg * pc.r_pack) * i_chg * inv_eta_inv
+def charge_power_max_w(pc, inv_eta_inv, voc, soc, aux_w):
+    """Largest motor-side power the pack (at OCV voc and soc) and the auxiliary load aux_w
+    accept through the inverter [W]."""
+    i_chg = charge_limit_a(pc, voc, soc)
+    return ((voc + i_chg * pc.r_pack) * i_chg + aux_w) * inv_eta_inv
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def drive_nm(m, pc, eta_inv, mod_max, wm, voc):
-    """Drive torque envelope [N.m]: the motor's limits fed by the pack through the inverter."""
-    return drive_torque_max_nm(m, wm, mod_max * voc * 0.5, drive_power_max_w(pc, eta_inv, voc))
+def traction_nm(gc, m_eff, accel_max, f_res, drag_nm):
+    """Motor torque at the grip limit [N.m] (infinite without one)."""
+    return shaft_torque_nm(gc, traction_force_max_n(m_eff, accel_max, f_res)) + drag_nm
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def regen_nm(m, pc, inv_eta_inv, wm, voc):
+def drive_nm(m, pc, tabs, eta_inv, mod_max, wm, voc, aux_w, tabled):
+    """Drive torque envelope of the motor [N.m]: its limits fed by the pack through the inverter
+    (the grip limit, `traction_nm`, is the vehicle's)."""
+    return drive_torque_max_nm(m, tabs, wm, mod_max * voc * 0.5,
+                               drive_power_max_w(pc, eta_inv, voc, aux_w), tabled)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux_w, tabled):
     """Regen torque envelope [N.m, magnitude]: what the pack accepts, through the inverter."""
-    return regen_torque_max_nm(m, wm, charge_power_max_w(pc, inv_eta_inv, voc))
+    return regen_torque_max_nm(m, tabs, wm,
+                               charge_power_max_w(pc, inv_eta_inv, voc, soc, aux_w), tabled)
 
 
 @njit(cache=True, error_model="numpy")
-def drive_limit_nm(p, kind, wm, voc):
-    """Drive torque envelope [N.m] of a parameter row at motor speed wm and pack OCV voc."""
-    return drive_nm(motor_of(p, kind), pack_of(p), p[P.inverter_efficiency],
-                    p[P.inverter_modulation_max], wm, voc)
+def drive_limit_nm(p, kind, wm, voc, tabs):
+    """Drive torque envelope of the motor [N.m] of a parameter row at motor speed wm and pack
+    OCV voc (`traction_limit_nm` is the grip's)."""
+    return drive_nm(motor_of(p, kind), pack_of(p), tabs, p[P.inverter_efficiency],
+                    p[P.inverter_modulation_max], wm, voc, p[P.vehicle_aux_power_w], True)
 
 
 @njit(cache=True, error_model="numpy")
-def regen_limit_nm(p, kind, wm, voc):
+def regen_limit_nm(p, kind, wm, voc, soc, tabs):
     """Regen torque envelope [N.m, magnitude] of a parameter row."""
-    return regen_nm(motor_of(p, kind), pack_of(p), 1.0 / p[P.inverter_efficiency], wm, voc)
+    return regen_nm(motor_of(p, kind), pack_of(p), tabs, 1.0 / p[P.inverter_efficiency], wm,
+                    voc, soc, p[P.vehicle_aux_power_w], True)
+
+
+@njit(cache=True, error_model="numpy")
+def traction_limit_nm(p, kind, v, grade):
+    """Motor torque at the grip limit of a parameter row at speed v [N.m]."""
+    gc = gear_of(p)
+    f_static, _, _, aero_k = loads_of(p, grade)
+    return traction_nm(gc, moving_mass_of(p), p[P.vehicle_traction_accel_max_mps2],
+                       road_load_n(v, f_static, aero_k), viscous_of(p, kind) * gc.k_g * v)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def envelope_span_rad_s(p):
+    """Motor speeds the envelopes are tabulated over: up to wmax, or to the motor speed at
+    ENVELOPE_SPEED_MAX_MPS without a speed limit."""
+    k_g = p[P.transmission_gear_ratio] / p[P.transmission_wheel_radius_m]
+    return min(p[P.motor_speed_max_rad_s], ENVELOPE_SPEED_MAX_MPS * k_g)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -140,27 +203,27 @@ def split_torque_nm(t_req, t_drive, t_regen):
 
 
 @njit(cache=True, error_model="numpy")
-def _net_full_force_n(p, kind, voc, grade, v):
+def _net_full_force_n(p, kind, voc, grade, v, tabs):
     """Tractive force at full demand minus road load, at speed v [N]."""
     gc = gear_of(p)
     wm = gc.k_g * v
-    t_drive = drive_limit_nm(p, kind, wm, voc)
+    t_drive = min(drive_limit_nm(p, kind, wm, voc, tabs), traction_limit_nm(p, kind, v, grade))
     f_static, _, _, aero_k = loads_of(p, grade)
-    return (wheel_force_n(gc, t_drive - p[P.motor_viscous_nm_s_per_rad] * wm)
+    return (wheel_force_n(gc, t_drive - viscous_of(p, kind) * wm)
             - road_load_n(v, f_static, aero_k))
 
 
 @njit(cache=True, error_model="numpy")
-def terminal_speed_mps(p, kind, voc, grade):
+def terminal_speed_mps(p, kind, voc, grade, tabs):
     """Top speed under sustained full demand: root of the steady force balance (bisection)."""
-    if _net_full_force_n(p, kind, voc, grade, 0.0) <= 0.0:
+    if _net_full_force_n(p, kind, voc, grade, 0.0, tabs) <= 0.0:
         return 0.0
     v_lo = 0.0
-    v_hi = p[P.motor_speed_max_rad_s] * p[P.transmission_wheel_radius_m] \
+    v_hi = envelope_span_rad_s(p) * p[P.transmission_wheel_radius_m] \
         / p[P.transmission_gear_ratio]
     for _ in range(60):
         v_mid = 0.5 * (v_lo + v_hi)
-        if _net_full_force_n(p, kind, voc, grade, v_mid) > 0.0:
+        if _net_full_force_n(p, kind, voc, grade, v_mid, tabs) > 0.0:
             v_lo = v_mid
         else:
             v_hi = v_mid
@@ -180,31 +243,36 @@ def time_at_s(v, t0, h, v0, v1):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def state_failure(v, soc):
-    """Failure code of the state after a step: diverged, battery empty, or 0 while it is fine.
+def state_failure(v, soc, soc_min):
+    """Failure code of the state after a step: diverged, battery empty (SoC 0) or at its
+    soc_min, or 0 while it is fine.
 
     Without branches: a chain of returns becomes a switch, which stops the vectoriser.
     """
     finite = math.isfinite(v) and math.isfinite(soc)
-    return FAIL_NONFINITE * (not finite) + FAIL_DEPLETED * (finite and soc <= 0.0)
+    return (FAIL_NONFINITE * (not finite) + FAIL_DEPLETED * (finite and soc <= 0.0)
+            + FAIL_SOC_MIN * (finite and 0.0 < soc <= soc_min))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def step_flows_w(voc, current, r_pack, p_term, p_motor, t_em, drag_nm, f_motor, wm_mid, v,
+def step_flows_w(voc, current, p_term, aux_w, p_motor, t_em, drag_nm, f_motor, wm_mid, v,
                  v_new, inv_h, m_eff, roll_n, grade_n, f_res):
     """The energy flows of a step [W] (the speed last), in FLOWS order.
 
     Evaluated at the step's mean speed, they balance exactly: chemical = internal + inverter +
-    copper + viscous + gear + rolling + aero + grade + friction brake + d(kinetic) / dt. The
-    friction brakes take what the speed change leaves of the motor's and the road's forces.
+    copper + viscous + gear + rolling + aero + grade + friction brake + aux + d(kinetic) / dt.
+    The battery's internal loss is chemical minus terminal power (I^2 R for cells, the
+    efficiency's loss for an energy store); the friction brakes take what the speed change
+    leaves of the motor's and the road's forces.
     """
     v_mid = 0.5 * (v + v_new)
     f_other = m_eff * (v_new - v) * inv_h - f_motor  # = f_fb - f_res as applied
     p_wheel = f_motor * v_mid
-    return (voc * current, p_term, current * current * r_pack, p_term - p_motor,
+    p_chem = voc * current
+    return (p_chem, p_term, p_chem - p_term, p_term - aux_w - p_motor,
             p_motor - t_em * wm_mid, drag_nm * wm_mid, (t_em - drag_nm) * wm_mid - p_wheel,
             max(p_wheel, 0.0), roll_n * v_mid, (f_res - roll_n - grade_n) * v_mid,
-            grade_n * v_mid, -(f_other + f_res) * v_mid, v_mid)
+            grade_n * v_mid, -(f_other + f_res) * v_mid, aux_w, v_mid)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -227,6 +295,7 @@ def add_flows(acc, at, stride, flows, h):
     acc[at + 10 * stride] += flows[10] * h
     acc[at + 11 * stride] += flows[11] * h
     acc[at + 12 * stride] += flows[12] * h
+    acc[at + 13 * stride] += flows[13] * h
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,7 +1,8 @@
 """Integration strategies over the one step physics (`evpipe.sim.step`).
 
-Each strategy simulates a batch of parameter rows over one scenario and returns the same
-arrays with the same failure codes: (outputs[N, len(OUTPUTS)], codes[N], traces or None).
+Each strategy simulates a batch of parameter rows over one scenario (with the OCV table and the
+batch tables of `Model`) and returns the same arrays with the same failure codes:
+(outputs[N, len(OUTPUTS)], codes[N], traces or None).
 `forward` is the fixed-step reference; `fast` (the default `sim.path`) takes the quasi-static
 pass where a batch can follow a cycle and the forward steps elsewhere; `pmsm_abc` integrates the
 three-phase motor's electrical angle with sub-steps. The config chooses one (`strategy_for`).
@@ -17,23 +18,23 @@ STRATEGIES = Registry("strategy")
 
 
 @STRATEGIES.register("forward")
-def forward(params, kind, scen, soc_pts, ocv_pts, n_trace, stride):
+def forward(params, kind, scen, soc_pts, ocv_pts, tabs, tabled, n_trace, stride):
     return K.simulate_batch(params, kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
                             scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace,
-                            stride)
+                            stride, tabs, tabled)
 
 
 @STRATEGIES.register("fast")
-def fast_path(params, kind, scen, soc_pts, ocv_pts, n_trace, stride):
-    out, codes = fast.simulate_scenario(params, kind, scen, soc_pts, ocv_pts)
+def fast_path(params, kind, scen, soc_pts, ocv_pts, tabs, tabled, n_trace, stride):
+    out, codes = fast.simulate_scenario(params, kind, scen, soc_pts, ocv_pts, tabs, tabled)
     return out, codes, None
 
 
 @STRATEGIES.register("pmsm_abc")
-def pmsm_abc(params, kind, scen, soc_pts, ocv_pts, n_trace, stride):
+def pmsm_abc(params, kind, scen, soc_pts, ocv_pts, tabs, tabled, n_trace, stride):
     return abc.simulate_batch(params, kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
                               scen.speed_init_mps, scen.full_demand, soc_pts, ocv_pts, n_trace,
-                              stride)
+                              stride, tabs, tabled)
 
 
 def strategy_for(motor_kind: int, path: str, traces: bool) -> str:
