@@ -21,7 +21,6 @@ import evpipe
 from evpipe import analysis
 from evpipe.contract import ALIASES
 from evpipe.db import Store
-from evpipe.decision import validate_rules
 from evpipe.errors import EvpipeError
 from evpipe.evaluate import Evaluator
 from evpipe.outputs import write_outputs, write_stored_outputs
@@ -107,6 +106,8 @@ def run(cfg: DictConfig) -> str:
     evpipe.validate(cfg)
     Problem.from_cfg(cfg)
     if cfg.mode == "optimize" and cfg.report:
+        from evpipe.decision import validate_rules
+
         validate_rules(cfg)
     analysis.validate(cfg)
     store = Store.from_config(cfg.db)

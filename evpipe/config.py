@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
 #: The Hydra config tree ships inside the package, so a checkout and a wheel find it alike.
@@ -19,6 +17,9 @@ def load_config(overrides: Sequence[str] = (), config_name: str = "config") -> D
     `load_config(["+experiment=nedc_pareto", "optimizer.pop_size=40"])`. Works inside a running
     Hydra app too: Hydra's global state is put back as it was.
     """
+    from hydra import compose, initialize_config_dir  # here: `import evpipe` needs no Hydra
+    from hydra.core.global_hydra import GlobalHydra
+
     saved = GlobalHydra.instance().hydra
     GlobalHydra.instance().clear()  # compose needs a fresh Hydra; the caller's comes back below
     try:

@@ -1,7 +1,9 @@
-"""Ready in seconds: the numba cache folder, the compile notice and `python -m evpipe.warm`."""
+"""Ready in seconds: the numba cache folder, the compile notice, `python -m evpipe.warm` and
+what a start imports."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -14,6 +16,10 @@ from evpipe._source import _cache_folder, physics_digest, user_cache
 from tests.conftest import ROOT
 
 NOTICE = "evpipe: compiling the simulation kernel"
+#: Libraries and evpipe packages only some modes use: each costs a cached start 0.1-3 s.
+MODE_ONLY = ("matplotlib", "pymoo", "SALib", "scipy.stats", "dask", "distributed",
+             "evpipe.optimize", "evpipe.report", "evpipe.decision", "evpipe.calibrate",
+             "evpipe.paper")
 
 
 def _run(module: str, *args: str, cwd: Path = ROOT, **env: str) -> subprocess.CompletedProcess:
@@ -105,3 +111,17 @@ def test_warm_compiles_with_one_notice_then_starts_from_the_cache(tmp_path):
                  NUMBA_CACHE_DIR=cache)  # the real tests' durations: the same kernel
     assert study.returncode == 0 and NOTICE not in study.stderr, study.stderr[-2000:]
     assert (tmp_path / "out" / "metrics.csv").exists()
+
+
+def test_a_start_imports_only_what_every_run_needs():
+    """`import evpipe` (what a dask worker or a script needs to simulate) loads neither Hydra nor
+    the database; the command line loads none of the libraries only some modes use."""
+    code = ("import json, sys; import evpipe; lib = set(sys.modules); import evpipe.app; "
+            "print(json.dumps([sorted(lib), sorted(sys.modules)]))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
+                          capture_output=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lib, app = map(set, json.loads(done.stdout))
+    assert {"numba", "pandas", "evpipe.sim.api"} <= lib and "hydra" in app
+    assert not lib & {"hydra", "sqlalchemy", "duckdb", *MODE_ONLY}
+    assert not app & set(MODE_ONLY)
