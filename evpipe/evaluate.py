@@ -13,7 +13,9 @@ store, an Evaluator only simulates (no cache, nothing written).
 
 The cache is looked up in memory: an Evaluator reads the keys stored under its model_hash once,
 at its first lookup, and adds every batch it writes. A design that another process stores after
-that read is simulated again (with the same numbers) instead of reused.
+that read is simulated again (with the same numbers) instead of reused. The results of the
+designs it wrote are kept too, so reusing one of them (a study meeting a design again) reads
+nothing back from the database.
 """
 
 from __future__ import annotations
@@ -105,6 +107,7 @@ class Evaluator:
             if alias not in self.variables
         }
         self._index: CacheIndex | None = None  # read from the store at the first lookup
+        self._written: dict[int, tuple[pd.DataFrame, int]] = {}  # design_id -> (results, row)
 
     def close(self) -> None:
         """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
@@ -150,6 +153,8 @@ class Evaluator:
                                            generation=generation)
         if self._index is not None:
             self._index.add(batch.keys, ids, stored["status"])
+            results = batch.wide[[*STATUS_COLUMNS, *batch.metric_columns]]
+            self._written.update((i, (results, row)) for row, i in enumerate(ids))
         wide = batch.wide.copy()
         wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
         batch.wide, batch.stored = wide, True
@@ -229,6 +234,8 @@ class Evaluator:
 
     def _read_back(self, ids: list[int]) -> pd.DataFrame:
         """Stored status and metrics of design ids, as wide rows in the order of ids."""
+        if all(i in self._written for i in ids):
+            return self._remembered(ids)
         with self.store.session():
             designs = self.store.designs(design_ids=ids)[["design_id", *STATUS_COLUMNS]]
             metrics = self.store.metrics_for(ids)
@@ -236,6 +243,15 @@ class Evaluator:
         position = {int(d): i for i, d in enumerate(ids)}
         metrics["row"] = metrics["design_id"].map(position)
         return _normalise(pd.concat([designs, wide_metrics(metrics, len(ids))], axis=1))
+
+    def _remembered(self, ids: list[int]) -> pd.DataFrame:
+        """`_read_back` of designs this Evaluator wrote, from memory: the same frame (metric
+        columns sorted; a metric without any value among the ids is absent, as it is unstored)."""
+        rows = pd.concat([results.iloc[[row]] for results, row in map(self._written.get, ids)],
+                         ignore_index=True)
+        metrics = rows.drop(columns=STATUS_COLUMNS).dropna(axis=1, how="all")
+        return _normalise(pd.concat([rows[STATUS_COLUMNS], metrics[sorted(metrics.columns)]],
+                                    axis=1))
 
     def _keys(self, wide: pd.DataFrame) -> pd.DataFrame:
         """The identifying columns of designs: ns, np, emf, rg and params (dotted variables)."""

@@ -113,9 +113,11 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
     assert second["cached"].all() and not first["cached"].any()
     same = ["design_id", "cached"]
     pd.testing.assert_frame_equal(first.drop(columns=same), second.drop(columns=same))
+    read_back = Evaluator(cfg, store, run_id)(X, generation=3)  # from the database, not memory
+    pd.testing.assert_frame_equal(read_back.drop(columns=same), second.drop(columns=same))
     stored = store.designs(run_id)
-    assert len(stored) == 8
-    assert stored["cached_from"].iloc[4:].tolist() == first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    assert len(stored) == 12
+    assert stored["cached_from"].iloc[4:8].tolist() == first["design_id"].iloc[[0, 1, 2, 0]].tolist()
     pd.testing.assert_frame_equal(ev.stored(1), first)
 
 
