@@ -8,7 +8,8 @@ Every row of X is stored (reused ones with `cached_from`), so each evaluation of
 
 The two halves can be called apart: `evaluate(X)` simulates (no database write) and returns a
 `Batch`; `write(batch, generation)` stores it in one transaction, inside the caller's database
-session if one is open (a study stores a generation and its statistics in one session). Without a
+session if one is open. `stage(batch, generation)` defers the write: `flush()` stores every staged
+batch in one transaction (a study stores several generations per open of the database). Without a
 store, an Evaluator only simulates (no cache, nothing written).
 
 The cache is looked up in memory: an Evaluator reads the keys stored under its model_hash once,
@@ -56,7 +57,7 @@ _OUTCOME = (*STATUS_COLUMNS, "feasible", "constraint_violation", "cached")
 
 @dataclass
 class Batch:
-    """Evaluated rows of X: their wide results, with design_id once `stored`.
+    """Evaluated rows of X: their wide results, with design_id once `stored` (or staged).
 
     `cached_from` is the design each row reuses (NA: simulated), `keys` their cache keys (None
     without the cache) and `metric_columns` the `<scenario>.<metric>` columns of `wide`.
@@ -108,6 +109,8 @@ class Evaluator:
         }
         self._index: CacheIndex | None = None  # read from the store at the first lookup
         self._written: dict[int, tuple[pd.DataFrame, int]] = {}  # design_id -> (results, row)
+        self._pending: list[tuple[Batch, int | None]] = []  # staged (batch, generation)
+        self._next_id: int | None = None  # the design_id the sequence gives next, once known
 
     def close(self) -> None:
         """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
@@ -146,19 +149,82 @@ class Evaluator:
         keys; its wide rows with their new design_ids."""
         if batch.stored:
             return batch.wide
-        stored = self._store_frame(batch.wide, batch.cached_from)
         with deferred_interrupt():
-            ids = self.store.write_designs(self.run_id, stored,
-                                           _long_metrics(batch.wide[batch.metric_columns]),
-                                           generation=generation)
+            ids = self._insert([(batch, generation)])
+        return self._remember(batch, ids)
+
+    def stage(self, batch: Batch, generation: int | None = None) -> pd.DataFrame:
+        """`write` deferred: the batch waits in memory for `flush`, which stores every staged
+        batch in one transaction. Its rows get the design_ids the database's sequence gives
+        next (known after a first `write`, which is what stage does until then)."""
+        if batch.stored:
+            return batch.wide
+        if self._next_id is None:
+            return self.write(batch, generation)
+        self._pending.append((batch, generation))
+        return self._remember(batch, list(range(self._next_id, self._next_id + len(batch.wide))))
+
+    @property
+    def staged(self) -> int:
+        """How many staged batches wait for `flush`."""
+        return len(self._pending)
+
+    def flush(self) -> dict[int, int]:
+        """Store the staged batches in one transaction. Returns {staged id: stored id} of the
+        design_ids that changed (empty unless another process took ids meanwhile); the cache
+        and the staged rows follow them."""
+        if not self._pending:
+            return {}
+        staged = np.concatenate([b.wide["design_id"].to_numpy("int64") for b, _ in self._pending])
+        with deferred_interrupt(), self.store.session():
+            ids = self.store.new_design_ids(len(staged))
+            moved = {int(a): int(b) for a, b in zip(staged, ids, strict=True) if a != b}
+            if moved:
+                self._renumber(moved)
+            self._insert(self._pending, ids)
+        self._pending = []
+        self._next_id = ids[-1] + 1
+        return moved
+
+    def _insert(self, batches: list[tuple[Batch, int | None]],
+                design_ids: list[int] | None = None) -> list[int]:
+        """Store batches (each with its generation) in one transaction; their design_ids."""
+        frames, metrics, generations, offset = [], [], [], 0
+        for batch, generation in batches:
+            frames.append(self._store_frame(batch.wide, batch.cached_from))
+            long = _long_metrics(batch.wide[batch.metric_columns])
+            metrics.append(long.assign(row=long["row"] + offset))
+            generations += [generation] * len(batch.wide)
+            offset += len(batch.wide)
+        return self.store.write_designs(self.run_id, pd.concat(frames, ignore_index=True),
+                                        pd.concat(metrics, ignore_index=True),
+                                        generation=generations, design_ids=design_ids)
+
+    def _remember(self, batch: Batch, ids: list[int]) -> pd.DataFrame:
+        """Give a written or staged batch its design_ids; index its keys and keep its results
+        (a later reuse reads them from memory)."""
         if self._index is not None:
-            self._index.add(batch.keys, ids, stored["status"])
+            self._index.add(batch.keys, ids, batch.wide["status"])
             results = batch.wide[[*STATUS_COLUMNS, *batch.metric_columns]]
             self._written.update((i, (results, row)) for row, i in enumerate(ids))
+        if ids:
+            self._next_id = ids[-1] + 1
         wide = batch.wide.copy()
         wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
         batch.wide, batch.stored = wide, True
         return wide
+
+    def _renumber(self, moved: dict[int, int]) -> None:
+        """Follow staged designs whose design_id changed: staged rows, reuse links, cache."""
+        def follow(ids: pd.Series) -> pd.Series:
+            return ids.map(lambda i: moved.get(int(i), i) if pd.notna(i) else i).astype("Int64")
+
+        for batch, _ in self._pending:
+            batch.wide["design_id"] = follow(batch.wide["design_id"])
+            batch.cached_from = follow(batch.cached_from)
+        if self._index is not None:
+            self._index.renumber(moved)
+        self._written = {moved.get(i, i): v for i, v in self._written.items()}
 
     def _wide(self, X: pd.DataFrame, results: pd.DataFrame, cached_from: pd.Series):
         """Rows of X with their results, fixed aliases, feasibility and whether reused."""

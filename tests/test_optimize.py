@@ -117,7 +117,8 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
     pd.testing.assert_frame_equal(read_back.drop(columns=same), second.drop(columns=same))
     stored = store.designs(run_id)
     assert len(stored) == 12
-    assert stored["cached_from"].iloc[4:8].tolist() == first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    reused = first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    assert stored["cached_from"].iloc[4:8].tolist() == reused
     pd.testing.assert_frame_equal(ev.stored(1), first)
 
 
@@ -222,7 +223,7 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     ids = iter(range(1_000_000))
 
     class ZDTEvaluator:
-        """Evaluates ZDT1 instead of simulating; `write` numbers the rows like a store."""
+        """Evaluates ZDT1 instead of simulating; `stage` numbers the rows like a store."""
 
         def evaluate(self, X):
             F = zdt.evaluate(X.to_numpy())
@@ -230,8 +231,13 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
                             **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]})
             return Batch(wide, ["zdt.f1", "zdt.f2"])
 
-        def write(self, batch, generation):
+        def stage(self, batch, generation):
             return batch.wide.assign(design_id=[next(ids) for _ in range(len(batch.wide))])
+
+        staged = 0
+
+        def flush(self):
+            return {}
 
     class Generations:
         rows = []
@@ -239,8 +245,8 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
         def session(self):
             return contextlib.nullcontext(self)
 
-        def write_generation(self, *row):
-            self.rows.append(row)
+        def write_generations(self, run_id, rows):
+            self.rows += rows
 
     opt = OmegaConf.load(CONF / "optimizer" / "nsga2.yaml")
     opt.merge_with({"seed": 1, "pop_size": 40, "n_gen": 60})
@@ -252,7 +258,7 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     hv = HV(ref_point=np.array([1.1, 1.1]))
     assert hv(problem.objectives(state.archive)) >= 0.95 * hv(zdt.pareto_front())
     assert len(store.rows) == 60 and state.n_evals == 40 * 60
-    hvs = [r[-1] for r in store.rows]
+    hvs = [r[4] for r in store.rows]
     assert all(b >= a for a, b in zip(hvs, hvs[1:], strict=False))  # archive HV never drops
 
 
@@ -342,6 +348,39 @@ def test_same_seed_gives_identical_rows(tmp_path, reference):
     cfg = _cfg(tmp_path, *SMALL, "seed=1", db="b.duckdb")
     store = Store(cfg.db.url)
     assert not _rows(store, main(cfg, store)).equals(reference[0])
+
+
+def test_generations_stored_together_follow_ids_another_process_took(tmp_path, monkeypatch,
+                                                                     reference):
+    """Staged generations expect the next design_ids; when another writer takes them first,
+    the flush renumbers the staged rows, their reuse links and the Pareto set."""
+    monkeypatch.setattr(study_module, "FLUSH_S", 1e9)  # one flush, at the end
+    cfg = _cfg(tmp_path, *SMALL, "optimizer.checkpoint_every=100")
+    store = Store(cfg.db.url)
+    flushes = []
+    real = Evaluator.flush
+
+    def recording(self):
+        moved = real(self)
+        flushes.append(moved)
+        return moved
+
+    monkeypatch.setattr(Evaluator, "flush", recording)
+
+    def other_writer(generation):
+        if generation == 2:  # generations 2.. are staged: another process writes meanwhile
+            other = Store(cfg.db.url)
+            Evaluator(cfg, other, other.start_run(**run_record(cfg)))(
+                pd.DataFrame({"ns": [80], "np": [5], "emf": [1.0], "rg": [6.0]}))
+
+    run_id = main(cfg, store, callback=other_writer)
+    assert flushes[-1]  # the staged rows were renumbered
+    pd.testing.assert_frame_equal(_rows(store, run_id), reference[0])
+    pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
+    designs = store.designs(run_id)
+    links = designs["cached_from"].dropna().astype(int)
+    assert links.isin(store.designs()["design_id"]).all()
+    assert set(store.pareto_ids(run_id)) <= set(designs["design_id"])
 
 
 def _stop_at(k):

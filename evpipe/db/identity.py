@@ -88,6 +88,12 @@ class CacheIndex:
             if known is None or candidate < known:
                 self._best[key] = candidate
 
+    def renumber(self, moved: Mapping[int, int]) -> None:
+        """Follow designs whose design_id changed ({old: new}, order kept)."""
+        for key, (bad, design_id) in self._best.items():
+            if design_id in moved:
+                self._best[key] = (bad, moved[design_id])
+
     def lookup(self, keys: Iterable[tuple]) -> list[int | None]:
         """The design_id to reuse for each key (None: never stored)."""
         return [None if (found := self._best.get(k)) is None else found[1] for k in keys]

@@ -8,7 +8,7 @@ import os
 import secrets
 import socket
 import subprocess
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -101,6 +101,11 @@ def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> N
     conn.connection.driver_connection.execute(
         f"INSERT INTO {table.name} ({names}) SELECT {names} FROM _evpipe_rows"
     )
+
+
+def _is_sequence(value) -> bool:
+    """A per-row list or array (not one value for the whole batch)."""
+    return isinstance(value, Sequence | np.ndarray | pd.Series) and not isinstance(value, str)
 
 
 def _frame(result: sa.CursorResult, dtypes: Mapping[str, str] | None = None) -> pd.DataFrame:
@@ -358,12 +363,15 @@ class Store:
         run_id: str,
         designs_wide: pd.DataFrame,
         metrics_long: pd.DataFrame,
-        generation: int | None = None,
+        generation: int | Sequence[int | None] | None = None,
+        design_ids: Sequence[int] | None = None,
     ) -> list[int]:
         """Store one batch of evaluated designs and their metrics in one transaction.
 
         `metrics_long.row` is the positional index into `designs_wide`; NaN values are not
-        stored. Returns the new design_ids in row order.
+        stored. `generation` is one for the batch or one per row (several generations written
+        together); `design_ids` are ids taken before with `new_design_ids` (default: new ones).
+        Returns the design_ids in row order.
         """
         rows = self._design_frame(designs_wide)
         values = self._metric_frame(metrics_long, len(rows))
@@ -371,22 +379,32 @@ class Store:
             return []
         with self.db.begin() as conn:
             self._require_run(conn, run_id)
-            ids = np.sort(
-                conn.execute(
-                    sa.text(
-                        f"SELECT nextval('{s.design_id_seq.name}') "
-                        f"FROM generate_series(1, {len(rows)})"
-                    )
-                ).scalars().all()
-            ).astype("int64")
+            ids = (np.asarray(design_ids, dtype="int64") if design_ids is not None
+                   else self._new_ids(conn, len(rows)))
+            if len(ids) != len(rows):
+                raise ValueError(f"{len(ids)} design_ids for {len(rows)} designs")
             rows.insert(0, "design_id", ids)
             rows.insert(1, "run_id", run_id)
-            rows.insert(2, "generation", generation)
+            rows.insert(2, "generation", pd.array(
+                generation if _is_sequence(generation) else [generation] * len(rows),
+                dtype="Int64"))
             _bulk_insert(conn, s.designs, rows)
             if len(values):
                 values.insert(0, "design_id", ids[values.pop("row").to_numpy()])
                 _bulk_insert(conn, s.metrics, values)
         return ids.tolist()
+
+    def new_design_ids(self, n: int) -> list[int]:
+        """Take n new design_ids from the database's sequence, ascending (for `write_designs`)."""
+        with self.db.begin() as conn:
+            return self._new_ids(conn, n).tolist()
+
+    @staticmethod
+    def _new_ids(conn: sa.Connection, n: int) -> np.ndarray:
+        if n <= 0:
+            return np.empty(0, dtype="int64")
+        query = f"SELECT nextval('{s.design_id_seq.name}') FROM generate_series(1, {int(n)})"
+        return np.sort(np.asarray(conn.execute(sa.text(query)).scalars().all(), dtype="int64"))
 
     def _design_frame(self, frame: pd.DataFrame) -> pd.DataFrame:
         """The validated designs columns of a batch (without design_id, run_id, generation)."""
@@ -533,21 +551,28 @@ class Store:
         n_new: int,
         n_feasible: int,
         hypervolume: float | None = None,
+        recorded_at: dt.datetime | None = None,
     ) -> None:
-        """One generations row: evaluations so far, new (not cached) ones, feasible count, HV."""
-        hv = None if hypervolume is None or math.isnan(hypervolume) else float(hypervolume)
-        row = dict(
-            run_id=run_id,
-            generation=int(generation),
-            n_evals=int(n_evals),
-            n_new=int(n_new),
-            n_feasible=int(n_feasible),
-            hypervolume=hv,
-            recorded_at=utc_now(),
-        )
+        """One generations row: evaluations so far, new (not cached) ones, feasible count, HV,
+        and when the generation ended (default: now)."""
+        self.write_generations(run_id, [(generation, n_evals, n_new, n_feasible, hypervolume,
+                                         recorded_at or utc_now())])
+
+    def write_generations(self, run_id: str, rows: Iterable[tuple]) -> None:
+        """Several generations rows in one transaction, each the arguments of
+        `write_generation` after run_id: (generation, n_evals, n_new, n_feasible, hypervolume,
+        recorded_at)."""
+        records = [
+            dict(run_id=run_id, generation=int(g), n_evals=int(n), n_new=int(new),
+                 n_feasible=int(feasible), recorded_at=at,
+                 hypervolume=None if hv is None or math.isnan(hv) else float(hv))
+            for g, n, new, feasible, hv, at in rows
+        ]
+        if not records:
+            return
         with self.db.begin() as conn:
             self._require_run(conn, run_id)
-            conn.execute(s.generations.insert(), row)
+            conn.execute(s.generations.insert(), records)
 
     def write_pareto(self, run_id: str, design_ids: Iterable[int]) -> None:
         """Set the run's Pareto front (replacing a previously written one). The run's

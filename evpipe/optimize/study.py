@@ -2,12 +2,17 @@
 
 One generation: ask the algorithm, evaluate the population in one batch (simulated, nothing
 written yet), tell the algorithm. Telling calls the algorithm's pymoo callback, `StudyRecorder`,
-which stores the batch and the generation's statistics in one database session and updates the
-archive of non-dominated feasible designs and its hypervolume. The checkpoint (dill) holds the
-whole `StudyState`, including the algorithm and its random generator; it is written before the
-first generation and after every `checkpoint_every`-th one. A resumed study continues from it and
-replays the generations stored after it from the database (nothing is simulated or stored twice),
-so it ends exactly where an uninterrupted one does.
+which stages the batch and the generation's statistics and updates the archive of non-dominated
+feasible designs and its hypervolume. Staged generations are stored together, in one database
+session: before each checkpoint, once they have waited FLUSH_S, and when the loop ends or stops
+(opening a DuckDB file and checkpointing it on close costs about as much as the writes).
+
+The checkpoint (dill) holds the whole `StudyState`, including the algorithm and its random
+generator; it is written before the first generation and after every `checkpoint_every`-th one,
+after storing the generations it covers. A resumed study continues from it and replays the
+generations stored after it from the database (nothing is simulated or stored twice), so it ends
+exactly where an uninterrupted one does. A killed study (SIGKILL) loses the generations it had
+not stored yet; its resumption simulates them again.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from __future__ import annotations
 import logging
 import os
 import pickle
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +33,7 @@ from pymoo.core.callback import Callback
 from pymoo.indicators.hv import HV
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
+from evpipe.db.store import utc_now
 from evpipe.errors import ConfigError
 from evpipe.evaluate import unique_rows
 from evpipe.problem import Problem
@@ -36,6 +43,7 @@ from evpipe.runinfo import deferred_interrupt
 log = logging.getLogger(__name__)
 
 HV_REF = 1.1  # reference point in normalised objectives (1 = worst of the first population)
+FLUSH_S = 2.0  # longest wait of a staged generation for the database (a killed run loses it)
 
 
 @dataclass
@@ -135,12 +143,14 @@ def fix_normalisation(state: StudyState, wide: pd.DataFrame, problem: Problem) -
 
 
 class StudyRecorder(Callback):
-    """pymoo callback of a study: after each generation, store its batch and its statistics
-    (one database session), then account it in the study state (archive, hypervolume).
+    """pymoo callback of a study: after each generation, stage its batch and its statistics
+    for the database, then account it in the study state (archive, hypervolume).
 
-    `evaluator.write(batch, generation)` stores the batch the problem evaluated last; a
-    generation in `stored_stats` already has its statistics row. A checkpoint pickles the
-    recorder as a plain pymoo Callback (it holds the database); a resumed study attaches a new one.
+    `evaluator.stage(batch, generation)` stages the batch the problem evaluated last; `flush`
+    stores the staged generations and their statistics in one database session (the loop calls
+    it before each checkpoint, after FLUSH_S and at the end). A generation in `stored_stats`
+    already has its statistics row. A checkpoint pickles the recorder as a plain pymoo Callback
+    (it holds the database); a resumed study attaches a new one.
     """
 
     def __init__(self, state: StudyState, problem: Problem, evaluator, store, run_id: str,
@@ -148,17 +158,34 @@ class StudyRecorder(Callback):
         super().__init__()
         self.state, self.problem, self.evaluator = state, problem, evaluator
         self.store, self.run_id, self.stored_stats = store, run_id, stored_stats
+        self.stats: list[tuple] = []  # generations rows not stored yet
+        self.flushed_s = time.monotonic()
 
     def notify(self, algorithm: Algorithm) -> None:
         generation = int(algorithm.n_iter)
-        with deferred_interrupt(), self.store.session():
-            wide = self.evaluator.write(algorithm.problem.last, generation)
-            hv = _account(self.state, self.problem, generation, wide)
-            if generation not in self.stored_stats:
-                self.store.write_generation(self.run_id, generation, len(wide),
-                                            int((~wide["cached"]).sum()),
-                                            int(wide["feasible"].sum()), hv)
+        wide = self.evaluator.stage(algorithm.problem.last, generation)
+        hv = _account(self.state, self.problem, generation, wide)
+        if generation not in self.stored_stats:
+            self.stats.append((generation, len(wide), int((~wide["cached"]).sum()),
+                               int(wide["feasible"].sum()), hv, utc_now()))
         _log_shortfall(algorithm, generation, len(wide))
+
+    def due(self) -> bool:
+        """Whether the staged generations have waited FLUSH_S."""
+        return time.monotonic() - self.flushed_s >= FLUSH_S
+
+    def flush(self) -> None:
+        """Store the staged generations and their statistics in one database session."""
+        if not (self.stats or self.evaluator.staged):
+            return
+        with deferred_interrupt(), self.store.session():
+            moved = self.evaluator.flush()
+            self.store.write_generations(self.run_id, self.stats)
+        self.stats, self.flushed_s = [], time.monotonic()
+        archive = self.state.archive
+        if moved and archive is not None:  # another process took the ids staged rows expected
+            archive["design_id"] = archive["design_id"].map(
+                lambda i: moved.get(int(i), i)).astype("Int64")
 
     def __reduce__(self):
         return Callback, ()
@@ -193,23 +220,29 @@ def run_generations(
     algorithm = state.algorithm
     if algorithm.problem.batch is None:
         algorithm.problem.batch = evaluator.evaluate
-    algorithm.callback = StudyRecorder(state, problem, evaluator, store, run_id,
-                                       stored_generations[1])
+    recorder = algorithm.callback = StudyRecorder(state, problem, evaluator, store, run_id,
+                                                  stored_generations[1])
     if state.generation == 0:
         save_checkpoint(state, checkpoint)  # a stop in the first generations can be resumed
     with study_line(state, run_id) as progress:
-        while algorithm.has_next():
-            pop = algorithm.ask()
-            if pop is None:
-                break
-            generation = int(algorithm.n_iter)
-            algorithm.evaluator.eval(algorithm.problem, pop)
-            algorithm.tell(infills=pop)  # StudyRecorder stores and accounts the generation
-            if generation % checkpoint_every == 0:
-                save_checkpoint(state, checkpoint)
-            progress.update()
-            if callback is not None:
-                callback(generation)
+        try:
+            while algorithm.has_next():
+                pop = algorithm.ask()
+                if pop is None:
+                    break
+                generation = int(algorithm.n_iter)
+                algorithm.evaluator.eval(algorithm.problem, pop)
+                algorithm.tell(infills=pop)  # StudyRecorder stages and accounts the generation
+                if generation % checkpoint_every == 0:
+                    recorder.flush()  # the checkpoint's generations are in the database
+                    save_checkpoint(state, checkpoint)
+                elif recorder.due():
+                    recorder.flush()
+                progress.update()
+                if callback is not None:
+                    callback(generation)
+        finally:
+            recorder.flush()  # every completed generation, also when stopped
     return state
 
 
