@@ -44,8 +44,13 @@ def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     """Long metrics (row, scenario, metric, value) to n rows of sorted `<scenario>.<metric>`."""
     if metrics.empty:
         return pd.DataFrame(index=range(n))
-    keys = metrics["scenario"].astype(str) + "." + metrics["metric"].astype(str)
-    codes, names = pd.factorize(keys, sort=True)
+    scenario, scenarios = pd.factorize(metrics["scenario"].astype(str))
+    metric, names = pd.factorize(metrics["metric"].astype(str))
+    pairs, codes = np.unique(scenario * len(names) + metric, return_inverse=True)
+    keys = [f"{scenarios[p // len(names)]}.{names[p % len(names)]}" for p in pairs]
+    order = np.argsort(keys, kind="stable")  # columns sorted by `<scenario>.<metric>`
+    codes = np.argsort(order)[codes]
+    names = [keys[i] for i in order]
     table = np.full((n, len(names)), np.nan)
     table[metrics["row"].to_numpy("int64"), codes] = metrics["value"].to_numpy("float64")
     return pd.DataFrame(table, columns=list(names))
@@ -296,7 +301,7 @@ class Evaluator:
             parts.append(self._read_back(hits[hit].tolist()).set_index(np.flatnonzero(hit)))
         if simulated is not None:
             parts.append(simulated)
-        return _normalise(pd.concat(parts).sort_index())
+        return _normalise(parts[0] if len(parts) == 1 else pd.concat(parts).sort_index())
 
     def _read_back(self, ids: list[int]) -> pd.DataFrame:
         """Stored status and metrics of design ids, as wide rows in the order of ids."""
@@ -321,22 +326,26 @@ class Evaluator:
 
     def _keys(self, wide: pd.DataFrame) -> pd.DataFrame:
         """The identifying columns of designs: ns, np, emf, rg and params (dotted variables)."""
-        keys = wide[list(ALIASES)].copy()
-        keys["params"] = (
+        return pd.DataFrame(self._key_columns(wide), index=wide.index)
+
+    def _key_columns(self, wide: pd.DataFrame) -> dict:
+        """`_keys` as columns by name (a frame is built once, by the caller)."""
+        columns = {alias: wide[alias] for alias in ALIASES}
+        columns["params"] = (
             [{k: _plain(v) for k, v in row.items()} for row in wide[self.dotted].to_dict("records")]
             if self.dotted
             else None
         )
-        return keys
+        return columns
 
     def _store_frame(self, wide: pd.DataFrame, cached_from: pd.Series) -> pd.DataFrame:
         """The designs frame Store.write_designs expects (dotted variables go to params)."""
-        frame = self._keys(wide)
+        columns = self._key_columns(wide)
         for column in (*STATUS_COLUMNS, "feasible", "constraint_violation"):
-            frame[column] = wide[column]
-        frame["model_hash"] = self.model_hash
-        frame["cached_from"] = cached_from.to_numpy()
-        return frame
+            columns[column] = wide[column]
+        columns["model_hash"] = self.model_hash
+        columns["cached_from"] = cached_from.to_numpy()
+        return pd.DataFrame(columns, index=wide.index)
 
     def _order(self, wide: pd.DataFrame) -> pd.DataFrame:
         """Columns in a fixed order: ids, variables, status, feasibility, sorted metrics."""

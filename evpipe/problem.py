@@ -116,23 +116,32 @@ class Problem:
 
     def values(self, wide: pd.DataFrame) -> pd.DataFrame:
         """The wide columns the problem reads, as floats (NaN where a column is missing)."""
-        return wide.reindex(columns=self.keys).astype(float)
+        return pd.DataFrame(self._matrix(wide), columns=self.keys, index=wide.index)
+
+    def _matrix(self, wide: pd.DataFrame) -> np.ndarray:
+        """`values` as an array (n x keys): a study computes it several times per generation."""
+        out = np.full((len(wide), len(self.keys)), np.nan)
+        for j, key in enumerate(self.keys):
+            if key in wide.columns:
+                out[:, j] = wide[key].to_numpy(dtype=float, na_value=np.nan)
+        return out
 
     def valid(self, wide: pd.DataFrame) -> np.ndarray:
         """True where the design simulated and every value the problem reads is finite."""
-        return _valid(wide, self.values(wide))
+        return _valid(wide, self._matrix(wide))
 
     def objectives(self, wide: pd.DataFrame) -> np.ndarray:
         """F (n x n_obj) in minimisation form; missing values become INVALID_F."""
-        values = self.values(wide)
+        values = self._matrix(wide)
         sign = np.array([o.sign for o in self.objective_specs])
-        F = values[[o.key for o in self.objective_specs]].to_numpy() * sign
+        F = values[:, [self.keys.index(o.key) for o in self.objective_specs]] * sign
         return np.where(np.isfinite(F), F, INVALID_F)
 
     def constraints(self, wide: pd.DataFrame) -> np.ndarray:
         """G (n x (n_constr + 1)) in `<= 0` form, normalised; the last column flags invalid rows."""
-        values = self.values(wide)
-        columns = [_normalised(c, values[c.key].to_numpy()) for c in self.constraint_specs]
+        values = self._matrix(wide)
+        keys = self.keys
+        columns = [_normalised(c, values[:, keys.index(c.key)]) for c in self.constraint_specs]
         valid = np.where(_valid(wide, values), 0.0, INVALID_CV)
         G = np.column_stack([*columns, valid]) if columns else valid[:, None]
         return np.where(np.isfinite(G), G, 0.0)
@@ -164,9 +173,9 @@ def design_points(cfg: DictConfig, store=None) -> dict[str, dict]:
 
 
 
-def _valid(wide: pd.DataFrame, values: pd.DataFrame) -> np.ndarray:
-    """Rows that simulated and have every value the problem reads finite."""
-    return np.isfinite(values.to_numpy()).all(axis=1) & (wide["status"].to_numpy() == "ok")
+def _valid(wide: pd.DataFrame, values: np.ndarray) -> np.ndarray:
+    """Rows that simulated and have every value the problem reads finite (`values`: _matrix)."""
+    return np.isfinite(values).all(axis=1) & (wide["status"].to_numpy() == "ok")
 
 
 def _normalised(c: Constraint, v: np.ndarray) -> np.ndarray:

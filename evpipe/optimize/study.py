@@ -43,7 +43,7 @@ from evpipe.runinfo import deferred_interrupt
 log = logging.getLogger(__name__)
 
 HV_REF = 1.1  # reference point in normalised objectives (1 = worst of the first population)
-FLUSH_S = 2.0  # longest wait of a staged generation for the database (a killed run loses it)
+FLUSH_S = 5.0  # longest wait of a staged generation for the database (a killed run loses it)
 
 
 @dataclass
