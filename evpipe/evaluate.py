@@ -382,11 +382,16 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
     pairs = sorted((*str(c).split(".", 1), c) for c in wide.columns)
     n, k = len(wide), len(pairs)
     values = wide[[c for _, _, c in pairs]].to_numpy("float64")
+
+    def repeated(names: list[str]) -> pd.Categorical:  # codes, not n * k Python strings
+        codes, uniques = pd.factorize(np.array(names, dtype=object))
+        return pd.Categorical.from_codes(np.tile(codes, n), categories=uniques.astype(str))
+
     return pd.DataFrame(
         {
             "row": np.repeat(np.arange(n), k),
-            "scenario": np.tile(np.array([p[0] for p in pairs], dtype=object), n),
-            "metric": np.tile(np.array([p[1] for p in pairs], dtype=object), n),
+            "scenario": repeated([p[0] for p in pairs]),
+            "metric": repeated([p[1] for p in pairs]),
             "value": values.ravel(),
         }
     )

@@ -103,6 +103,13 @@ def _bulk_insert(conn: sa.Connection, table: sa.Table, frame: pd.DataFrame) -> N
     )
 
 
+def _text_codes(values: pd.Series) -> pd.Categorical:
+    """Text values as a Categorical: DuckDB scans codes much faster than Python strings."""
+    if isinstance(values.dtype, pd.CategoricalDtype):
+        return values.cat.rename_categories(values.cat.categories.astype(str)).array
+    return pd.Categorical(values.astype(str))
+
+
 def _is_sequence(value) -> bool:
     """A per-row list or array (not one value for the whole batch)."""
     return isinstance(value, Sequence | np.ndarray | pd.Series) and not isinstance(value, str)
@@ -455,8 +462,8 @@ class Store:
         return pd.DataFrame(
             {
                 "row": row,
-                "scenario": frame["scenario"].astype(str).to_numpy()[keep],
-                "metric": frame["metric"].astype(str).to_numpy()[keep],
+                "scenario": _text_codes(frame["scenario"])[keep],
+                "metric": _text_codes(frame["metric"])[keep],
                 "value": value[keep],
             }
         )
@@ -523,10 +530,13 @@ class Store:
 
     def metrics(self, run_id: str | None = None, wide: bool = False) -> pd.DataFrame:
         """Metrics in long form, or wide: one row per design, `<scenario>.<metric>` columns."""
+        m = s.metrics
+        columns = (m.c.design_id, (m.c.scenario + "." + m.c.metric).label("column"),
+                   m.c.value) if wide else (m,)
         query = (
-            sa.select(s.metrics)
-            .join(s.designs, s.designs.c.design_id == s.metrics.c.design_id)
-            .order_by(s.metrics.c.design_id, s.metrics.c.scenario, s.metrics.c.metric)
+            sa.select(*columns)
+            .join(s.designs, s.designs.c.design_id == m.c.design_id)
+            .order_by(m.c.design_id, m.c.scenario, m.c.metric)
         )
         ids_query = sa.select(s.designs.c.design_id).order_by(s.designs.c.design_id)
         if run_id is not None:
@@ -537,10 +547,11 @@ class Store:
             ids = conn.execute(ids_query).scalars().all()
         if not wide:
             return long
-        long = long.assign(column=long["scenario"] + "." + long["metric"])
-        table = long.pivot(index="design_id", columns="column", values="value")
-        table = table.reindex(pd.Index(ids, name="design_id", dtype="int64"))
-        return table.rename_axis(columns=None).reset_index()
+        codes, names = pd.factorize(long["column"], sort=True)
+        ids = pd.Index(ids, name="design_id", dtype="int64")
+        table = np.full((len(ids), len(names)), np.nan)
+        table[ids.get_indexer(long["design_id"]), codes] = long["value"].to_numpy("float64")
+        return pd.DataFrame(table, columns=names, index=ids).reset_index()
 
     # optimiser / report tables --------------------------------------------------------------
     def write_generation(
