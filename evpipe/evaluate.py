@@ -151,9 +151,11 @@ class Evaluator:
 
     def write(self, batch: Batch, generation: int | None = None) -> pd.DataFrame:
         """Store a batch in one transaction (unless it is stored already) and remember its cache
-        keys; its wide rows with their new design_ids."""
+        keys; its wide rows with their new design_ids. Staged batches are stored first (they
+        hold the ids the sequence gives next)."""
         if batch.stored:
             return batch.wide
+        self.flush()
         with deferred_interrupt():
             ids = self._insert([(batch, generation)])
         return self._remember(batch, ids)

@@ -122,6 +122,24 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
     pd.testing.assert_frame_equal(ev.stored(1), first)
 
 
+def test_staged_batches_wait_for_flush_and_a_write_stores_them_first(tmp_path):
+    cfg = _cfg(tmp_path)
+    store = Store(cfg.db.url)
+    run_id = store.start_run(**run_record(cfg))
+    ev = Evaluator(cfg, store, run_id)
+    X = pd.DataFrame({"ns": [80, 60], "np": [5, 3], "emf": [1.0, 0.5], "rg": [6.0, 8.0]})
+    first = ev.write(ev.evaluate(X.iloc[:1]), generation=1)
+    staged = ev.stage(ev.evaluate(X.iloc[1:]), generation=2)
+    assert store.designs(run_id)["generation"].tolist() == [1]  # staged: not stored yet
+    later = ev.write(ev.evaluate(X), generation=3)  # both reused, from memory
+    stored = store.designs(run_id)
+    assert stored["generation"].tolist() == [1, 2, 3, 3]
+    ids = [*first["design_id"], *staged["design_id"], *later["design_id"]]
+    assert stored["design_id"].tolist() == ids
+    assert later["cached"].all()
+    assert stored["cached_from"].iloc[2:].tolist() == ids[:2]
+
+
 def test_cache_index_is_read_at_the_first_lookup_then_kept_in_memory(tmp_path, simulated):
     cfg = _cfg(tmp_path)
     store = Store(cfg.db.url)
