@@ -8,12 +8,15 @@ Every row of X is stored (reused ones with `cached_from`), so each evaluation of
 
 The two halves can be called apart: `evaluate(X)` simulates (no database write) and returns a
 `Batch`; `write(batch, generation)` stores it in one transaction, inside the caller's database
-session if one is open (a study stores a generation and its statistics in one session). Without a
+session if one is open. `stage(batch, generation)` defers the write: `flush()` stores every staged
+batch in one transaction (a study stores several generations per open of the database). Without a
 store, an Evaluator only simulates (no cache, nothing written).
 
 The cache is looked up in memory: an Evaluator reads the keys stored under its model_hash once,
 at its first lookup, and adds every batch it writes. A design that another process stores after
-that read is simulated again (with the same numbers) instead of reused.
+that read is simulated again (with the same numbers) instead of reused. The results of the
+designs it wrote are kept too, so reusing one of them (a study meeting a design again) reads
+nothing back from the database.
 """
 
 from __future__ import annotations
@@ -41,8 +44,13 @@ def wide_metrics(metrics: pd.DataFrame, n: int) -> pd.DataFrame:
     """Long metrics (row, scenario, metric, value) to n rows of sorted `<scenario>.<metric>`."""
     if metrics.empty:
         return pd.DataFrame(index=range(n))
-    keys = metrics["scenario"].astype(str) + "." + metrics["metric"].astype(str)
-    codes, names = pd.factorize(keys, sort=True)
+    scenario, scenarios = pd.factorize(metrics["scenario"].astype(str))
+    metric, names = pd.factorize(metrics["metric"].astype(str))
+    pairs, codes = np.unique(scenario * len(names) + metric, return_inverse=True)
+    keys = [f"{scenarios[p // len(names)]}.{names[p % len(names)]}" for p in pairs]
+    order = np.argsort(keys, kind="stable")  # columns sorted by `<scenario>.<metric>`
+    codes = np.argsort(order)[codes]
+    names = [keys[i] for i in order]
     table = np.full((n, len(names)), np.nan)
     table[metrics["row"].to_numpy("int64"), codes] = metrics["value"].to_numpy("float64")
     return pd.DataFrame(table, columns=list(names))
@@ -54,7 +62,7 @@ _OUTCOME = (*STATUS_COLUMNS, "feasible", "constraint_violation", "cached")
 
 @dataclass
 class Batch:
-    """Evaluated rows of X: their wide results, with design_id once `stored`.
+    """Evaluated rows of X: their wide results, with design_id once `stored` (or staged).
 
     `cached_from` is the design each row reuses (NA: simulated), `keys` their cache keys (None
     without the cache) and `metric_columns` the `<scenario>.<metric>` columns of `wide`.
@@ -101,6 +109,9 @@ class Evaluator:
         self.backend = backend or make_backend(cfg)
         self.fixed = _fixed_aliases(cfg, self.variables)
         self._index: CacheIndex | None = None  # read from the store at the first lookup
+        self._written: dict[int, tuple[pd.DataFrame, int]] = {}  # design_id -> (results, row)
+        self._pending: list[tuple[Batch, int | None]] = []  # staged (batch, generation)
+        self._next_id: int | None = None  # the design_id the sequence gives next, once known
 
     def close(self) -> None:
         """Release the backend's resources (a Dask LocalCluster); the Evaluator stays usable."""
@@ -136,20 +147,87 @@ class Evaluator:
 
     def write(self, batch: Batch, generation: int | None = None) -> pd.DataFrame:
         """Store a batch in one transaction (unless it is stored already) and remember its cache
-        keys; its wide rows with their new design_ids."""
+        keys; its wide rows with their new design_ids. Staged batches are stored first (they
+        hold the ids the sequence gives next)."""
         if batch.stored:
             return batch.wide
-        stored = self._store_frame(batch.wide, batch.cached_from)
+        self.flush()
         with deferred_interrupt():
-            ids = self.store.write_designs(self.run_id, stored,
-                                           _long_metrics(batch.wide[batch.metric_columns]),
-                                           generation=generation)
+            ids = self._insert([(batch, generation)])
+        return self._remember(batch, ids)
+
+    def stage(self, batch: Batch, generation: int | None = None) -> pd.DataFrame:
+        """`write` deferred: the batch waits in memory for `flush`, which stores every staged
+        batch in one transaction. Its rows get the design_ids the database's sequence gives
+        next (known after a first `write`, which is what stage does until then)."""
+        if batch.stored:
+            return batch.wide
+        if self._next_id is None:
+            return self.write(batch, generation)
+        self._pending.append((batch, generation))
+        return self._remember(batch, list(range(self._next_id, self._next_id + len(batch.wide))))
+
+    @property
+    def staged(self) -> int:
+        """How many staged batches wait for `flush`."""
+        return len(self._pending)
+
+    def flush(self) -> dict[int, int]:
+        """Store the staged batches in one transaction. Returns {staged id: stored id} of the
+        design_ids that changed (empty unless another process took ids meanwhile); the cache
+        and the staged rows follow them."""
+        if not self._pending:
+            return {}
+        staged = np.concatenate([b.wide["design_id"].to_numpy("int64") for b, _ in self._pending])
+        with deferred_interrupt(), self.store.session():
+            ids = self.store.new_design_ids(len(staged))
+            moved = {int(a): int(b) for a, b in zip(staged, ids, strict=True) if a != b}
+            if moved:
+                self._renumber(moved)
+            self._insert(self._pending, ids)
+        self._pending = []
+        self._next_id = ids[-1] + 1
+        return moved
+
+    def _insert(self, batches: list[tuple[Batch, int | None]],
+                design_ids: list[int] | None = None) -> list[int]:
+        """Store batches (each with its generation) in one transaction; their design_ids."""
+        frames, metrics, generations, offset = [], [], [], 0
+        for batch, generation in batches:
+            frames.append(self._store_frame(batch.wide, batch.cached_from))
+            long = _long_metrics(batch.wide[batch.metric_columns])
+            metrics.append(long.assign(row=long["row"] + offset))
+            generations += [generation] * len(batch.wide)
+            offset += len(batch.wide)
+        return self.store.write_designs(self.run_id, pd.concat(frames, ignore_index=True),
+                                        pd.concat(metrics, ignore_index=True),
+                                        generation=generations, design_ids=design_ids)
+
+    def _remember(self, batch: Batch, ids: list[int]) -> pd.DataFrame:
+        """Give a written or staged batch its design_ids; index its keys and keep its results
+        (a later reuse reads them from memory)."""
         if self._index is not None:
-            self._index.add(batch.keys, ids, stored["status"])
+            self._index.add(batch.keys, ids, batch.wide["status"])
+            results = batch.wide[[*STATUS_COLUMNS, *batch.metric_columns]]
+            self._written.update((i, (results, row)) for row, i in enumerate(ids))
+        if ids:
+            self._next_id = ids[-1] + 1
         wide = batch.wide.copy()
         wide.insert(0, "design_id", pd.array(ids, dtype="Int64"))
         batch.wide, batch.stored = wide, True
         return wide
+
+    def _renumber(self, moved: dict[int, int]) -> None:
+        """Follow staged designs whose design_id changed: staged rows, reuse links, cache."""
+        def follow(ids: pd.Series) -> pd.Series:
+            return ids.map(lambda i: moved.get(int(i), i) if pd.notna(i) else i).astype("Int64")
+
+        for batch, _ in self._pending:
+            batch.wide["design_id"] = follow(batch.wide["design_id"])
+            batch.cached_from = follow(batch.cached_from)
+        if self._index is not None:
+            self._index.renumber(moved)
+        self._written = {moved.get(i, i): v for i, v in self._written.items()}
 
     def _wide(self, X: pd.DataFrame, results: pd.DataFrame, cached_from: pd.Series):
         """Rows of X with their results, fixed aliases, feasibility and whether reused."""
@@ -221,10 +299,12 @@ class Evaluator:
             parts.append(self._read_back(hits[hit].tolist()).set_index(np.flatnonzero(hit)))
         if simulated is not None:
             parts.append(simulated)
-        return _normalise(pd.concat(parts).sort_index())
+        return _normalise(parts[0] if len(parts) == 1 else pd.concat(parts).sort_index())
 
     def _read_back(self, ids: list[int]) -> pd.DataFrame:
         """Stored status and metrics of design ids, as wide rows in the order of ids."""
+        if all(i in self._written for i in ids):
+            return self._remembered(ids)
         with self.store.session():
             designs = self.store.designs(design_ids=ids)[["design_id", *STATUS_COLUMNS]]
             metrics = self.store.metrics_for(ids)
@@ -233,24 +313,37 @@ class Evaluator:
         metrics["row"] = metrics["design_id"].map(position)
         return _normalise(pd.concat([designs, wide_metrics(metrics, len(ids))], axis=1))
 
+    def _remembered(self, ids: list[int]) -> pd.DataFrame:
+        """`_read_back` of designs this Evaluator wrote, from memory: the same frame (metric
+        columns sorted; a metric without any value among the ids is absent, as it is unstored)."""
+        rows = pd.concat([results.iloc[[row]] for results, row in map(self._written.get, ids)],
+                         ignore_index=True)
+        metrics = rows.drop(columns=STATUS_COLUMNS).dropna(axis=1, how="all")
+        return _normalise(pd.concat([rows[STATUS_COLUMNS], metrics[sorted(metrics.columns)]],
+                                    axis=1))
+
     def _keys(self, wide: pd.DataFrame) -> pd.DataFrame:
         """The identifying columns of designs: ns, np, emf, rg and params (dotted variables)."""
-        keys = wide[list(ALIASES)].copy()
-        keys["params"] = (
+        return pd.DataFrame(self._key_columns(wide), index=wide.index)
+
+    def _key_columns(self, wide: pd.DataFrame) -> dict:
+        """`_keys` as columns by name (a frame is built once, by the caller)."""
+        columns = {alias: wide[alias] for alias in ALIASES}
+        columns["params"] = (
             [{k: _plain(v) for k, v in row.items()} for row in wide[self.dotted].to_dict("records")]
             if self.dotted
             else None
         )
-        return keys
+        return columns
 
     def _store_frame(self, wide: pd.DataFrame, cached_from: pd.Series) -> pd.DataFrame:
         """The designs frame Store.write_designs expects (dotted variables go to params)."""
-        frame = self._keys(wide)
+        columns = self._key_columns(wide)
         for column in (*STATUS_COLUMNS, "feasible", "constraint_violation"):
-            frame[column] = wide[column]
-        frame["model_hash"] = self.model_hash
-        frame["cached_from"] = cached_from.to_numpy()
-        return frame
+            columns[column] = wide[column]
+        columns["model_hash"] = self.model_hash
+        columns["cached_from"] = cached_from.to_numpy()
+        return pd.DataFrame(columns, index=wide.index)
 
     def _order(self, wide: pd.DataFrame) -> pd.DataFrame:
         """Columns in a fixed order: ids, variables, status, feasibility, sorted metrics."""
@@ -287,11 +380,16 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
     pairs = sorted((*str(c).split(".", 1), c) for c in wide.columns)
     n, k = len(wide), len(pairs)
     values = wide[[c for _, _, c in pairs]].to_numpy("float64")
+
+    def repeated(names: list[str]) -> pd.Categorical:  # codes, not n * k Python strings
+        codes, uniques = pd.factorize(np.array(names, dtype=object))
+        return pd.Categorical.from_codes(np.tile(codes, n), categories=uniques.astype(str))
+
     return pd.DataFrame(
         {
             "row": np.repeat(np.arange(n), k),
-            "scenario": np.tile(np.array([p[0] for p in pairs], dtype=object), n),
-            "metric": np.tile(np.array([p[1] for p in pairs], dtype=object), n),
+            "scenario": repeated([p[0] for p in pairs]),
+            "metric": repeated([p[1] for p in pairs]),
             "value": values.ravel(),
         }
     )

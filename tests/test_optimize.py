@@ -113,10 +113,31 @@ def test_evaluator_reuses_cache_with_identical_results(tmp_path, simulated, capl
     assert second["cached"].all() and not first["cached"].any()
     same = ["design_id", "cached"]
     pd.testing.assert_frame_equal(first.drop(columns=same), second.drop(columns=same))
+    read_back = Evaluator(cfg, store, run_id)(X, generation=3)  # from the database, not memory
+    pd.testing.assert_frame_equal(read_back.drop(columns=same), second.drop(columns=same))
     stored = store.designs(run_id)
-    assert len(stored) == 8
-    assert stored["cached_from"].iloc[4:].tolist() == first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    assert len(stored) == 12
+    reused = first["design_id"].iloc[[0, 1, 2, 0]].tolist()
+    assert stored["cached_from"].iloc[4:8].tolist() == reused
     pd.testing.assert_frame_equal(ev.stored(1), first)
+
+
+def test_staged_batches_wait_for_flush_and_a_write_stores_them_first(tmp_path):
+    cfg = _cfg(tmp_path)
+    store = Store(cfg.db.url)
+    run_id = store.start_run(**run_record(cfg))
+    ev = Evaluator(cfg, store, run_id)
+    X = pd.DataFrame({"ns": [80, 60], "np": [5, 3], "emf": [1.0, 0.5], "rg": [6.0, 8.0]})
+    first = ev.write(ev.evaluate(X.iloc[:1]), generation=1)
+    staged = ev.stage(ev.evaluate(X.iloc[1:]), generation=2)
+    assert store.designs(run_id)["generation"].tolist() == [1]  # staged: not stored yet
+    later = ev.write(ev.evaluate(X), generation=3)  # both reused, from memory
+    stored = store.designs(run_id)
+    assert stored["generation"].tolist() == [1, 2, 3, 3]
+    ids = [*first["design_id"], *staged["design_id"], *later["design_id"]]
+    assert stored["design_id"].tolist() == ids
+    assert later["cached"].all()
+    assert stored["cached_from"].iloc[2:].tolist() == ids[:2]
 
 
 def test_cache_index_is_read_at_the_first_lookup_then_kept_in_memory(tmp_path, simulated):
@@ -220,7 +241,7 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     ids = iter(range(1_000_000))
 
     class ZDTEvaluator:
-        """Evaluates ZDT1 instead of simulating; `write` numbers the rows like a store."""
+        """Evaluates ZDT1 instead of simulating; `stage` numbers the rows like a store."""
 
         def evaluate(self, X):
             F = zdt.evaluate(X.to_numpy())
@@ -228,8 +249,13 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
                             **{"zdt.f1": F[:, 0], "zdt.f2": F[:, 1]})
             return Batch(wide, ["zdt.f1", "zdt.f2"])
 
-        def write(self, batch, generation):
+        def stage(self, batch, generation):
             return batch.wide.assign(design_id=[next(ids) for _ in range(len(batch.wide))])
+
+        staged = 0
+
+        def flush(self):
+            return {}
 
     class Generations:
         rows = []
@@ -237,8 +263,8 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
         def session(self):
             return contextlib.nullcontext(self)
 
-        def write_generation(self, *row):
-            self.rows.append(row)
+        def write_generations(self, run_id, rows):
+            self.rows += rows
 
     opt = OmegaConf.load(CONF / "optimizer" / "nsga2.yaml")
     opt.merge_with({"seed": 1, "pop_size": 40, "n_gen": 60})
@@ -250,7 +276,7 @@ def test_nsga2_reaches_95_percent_of_the_zdt1_front(tmp_path):
     hv = HV(ref_point=np.array([1.1, 1.1]))
     assert hv(problem.objectives(state.archive)) >= 0.95 * hv(zdt.pareto_front())
     assert len(store.rows) == 60 and state.n_evals == 40 * 60
-    hvs = [r[-1] for r in store.rows]
+    hvs = [r[4] for r in store.rows]
     assert all(b >= a for a, b in zip(hvs, hvs[1:], strict=False))  # archive HV never drops
 
 
@@ -340,6 +366,39 @@ def test_same_seed_gives_identical_rows(tmp_path, reference):
     cfg = _cfg(tmp_path, *SMALL, "seed=1", db="b.duckdb")
     store = Store(cfg.db.url)
     assert not _rows(store, main(cfg, store)).equals(reference[0])
+
+
+def test_generations_stored_together_follow_ids_another_process_took(tmp_path, monkeypatch,
+                                                                     reference):
+    """Staged generations expect the next design_ids; when another writer takes them first,
+    the flush renumbers the staged rows, their reuse links and the Pareto set."""
+    monkeypatch.setattr(study_module, "FLUSH_S", 1e9)  # one flush, at the end
+    cfg = _cfg(tmp_path, *SMALL, "optimizer.checkpoint_every=100")
+    store = Store(cfg.db.url)
+    flushes = []
+    real = Evaluator.flush
+
+    def recording(self):
+        moved = real(self)
+        flushes.append(moved)
+        return moved
+
+    monkeypatch.setattr(Evaluator, "flush", recording)
+
+    def other_writer(generation):
+        if generation == 2:  # generations 2.. are staged: another process writes meanwhile
+            other = Store(cfg.db.url)
+            Evaluator(cfg, other, other.start_run(**run_record(cfg)))(
+                pd.DataFrame({"ns": [80], "np": [5], "emf": [1.0], "rg": [6.0]}))
+
+    run_id = main(cfg, store, callback=other_writer)
+    assert flushes[-1]  # the staged rows were renumbered
+    pd.testing.assert_frame_equal(_rows(store, run_id), reference[0])
+    pd.testing.assert_frame_equal(_pareto(store, run_id), reference[1])
+    designs = store.designs(run_id)
+    links = designs["cached_from"].dropna().astype(int)
+    assert links.isin(store.designs()["design_id"]).all()
+    assert set(store.pareto_ids(run_id)) <= set(designs["design_id"])
 
 
 def _stop_at(k):
