@@ -148,11 +148,8 @@ def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkey
     store, _, run_id, _, index = study
     if helper == "one core":
         monkeypatch.setattr(render, "_cores", lambda: 1)
-    else:  # the helper fails at its first figure: this process draws its figures
-        def failing(*args):
-            raise RuntimeError("helper fails")
-
-        monkeypatch.setattr(render, "_draw_jobs", failing)
+    else:  # the helper exits with an error at once: this process draws its figures
+        monkeypatch.setattr(render.sys, "executable", "false")
     again = write_report(store, run_id, tmp_path / "again", svg=True)
     assert _figure_bytes(again.parent) == _figure_bytes(index.parent)
 
@@ -241,7 +238,7 @@ def test_figures_are_split_between_the_processes_by_drawing_time():
         return sum(render.DRAW_COST[j[1].__name__] for j in side)
 
     largest = max(render.DRAW_COST.values())
-    assert abs(cost(here) - cost(there)) <= largest
+    assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest
 
 
 def test_parallel_draws_the_pareto_set_as_one_collection_under_the_picks():

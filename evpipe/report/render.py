@@ -1,22 +1,26 @@
-"""Draw and save a report's figures, some of them in a forked helper process at the same time.
+"""Draw and save a report's figures, some of them in a helper process at the same time.
 
 matplotlib draws in Python on one core and the figures of a report are independent, so on a
 machine with a second core a helper process draws part of them meanwhile (a report's trace
-figures take about as long as its front figures). The helper is a fork of this process once the
-report's data is read: it starts in milliseconds with everything imported and the data in
-memory (a fresh interpreter spent more CPU time importing evpipe than drawing its share). It only
-draws and writes its figure files, touching neither the database nor any lock of another thread,
-and leaves with `os._exit`. Whatever the helper did not draw (no second core or no fork on this
-platform, it failed) is drawn here, so the files are the same either way.
+figures take about as long as its front figures). The helper is a fresh interpreter
+(`python -m evpipe.report.render`), started before the report reads the database so that its
+imports overlap with that; it then reads the path of a pickle of its jobs on stdin. It inherits no
+thread of the study and no open database, and it does not re-run the caller's script. Whatever
+the helper did not draw (no second core, it could not start, it failed) is drawn here, so the
+files are the same either way.
 """
 
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
-import warnings
-from collections.abc import Callable, Sequence
+import pickle
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from matplotlib.figure import Figure
@@ -28,10 +32,13 @@ log = logging.getLogger(__name__)
 # (file stem, function drawing the figure, its arguments)
 Job = tuple[str, Callable[..., Figure], tuple]
 
-#: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
-#: the function that draws it; what is not listed counts as 0.5.
-DRAW_COST = {"scatter_matrix": 2.0, "traces": 1.9, "parallel": 0.8, "fronts_2d": 1.0,
-             "convergence": 0.35}
+
+@dataclass
+class Helper:
+    """A started helper process and the folder its jobs and messages go through."""
+
+    process: subprocess.Popen
+    tmp: Path
 
 
 def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
@@ -40,9 +47,29 @@ def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
     save(make(*args), out_dir, name, svg)
 
 
+@contextmanager
+def helper_process() -> Iterator[Helper | None]:
+    """Start the helper (None on a single core or when it cannot start); stop it on exit."""
+    with tempfile.TemporaryDirectory(prefix="evpipe-figures-") as tmp:
+        helper = _start(Path(tmp))
+        try:
+            yield helper
+        finally:
+            if helper is not None and helper.process.poll() is None:
+                helper.process.kill()  # this process failed, or never handed jobs over
+                helper.process.wait()
+
+
+#: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
+#: the function that draws it; what is not listed counts as 0.5.
+DRAW_COST = {"scatter_matrix": 0.65, "traces": 1.0, "parallel": 0.35, "fronts_2d": 0.35,
+             "convergence": 0.15}
+HELPER_START = 0.8  # the helper's interpreter start (CPU s) that the database read does not hide
+
+
 def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
     """Jobs for this process and for the helper, of about equal drawing time (longest first)."""
-    here, there, load = [], [], [0.0, 0.0]
+    here, there, load = [], [], [0.0, HELPER_START]
     for job in sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 0.5)):
         side = 0 if load[0] <= load[1] else 1
         (here, there)[side].append(job)
@@ -51,45 +78,69 @@ def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
 
 
 def draw_all(out_dir: Path, jobs: Sequence[Job], helper_jobs: Sequence[Job],
-             svg: bool = False) -> None:
+             helper: Helper | None, svg: bool = False) -> None:
     """Draw `jobs` here and `helper_jobs` in the helper meanwhile (here when it fails)."""
-    helper = _start(out_dir, helper_jobs, svg) if helper_jobs else None
+    handed = helper is not None and bool(helper_jobs) and _hand(helper, out_dir, helper_jobs,
+                                                                 svg)
     for job in jobs:
         draw(out_dir, *job, svg=svg)
-    if helper is not None:
-        helper.join()
-        if helper.exitcode == 0:
-            return
-        log.info("figure helper failed (exit status %s); drawing its figures here",
-                 helper.exitcode)
-    for job in helper_jobs:
-        draw(out_dir, *job, svg=svg)
+    if not (handed and _finished(helper)):
+        for job in helper_jobs:
+            draw(out_dir, *job, svg=svg)
 
 
 def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def _start(out_dir: Path, jobs: Sequence[Job], svg: bool) -> multiprocessing.Process | None:
-    """The started helper, or None (one core, no fork on this platform, or it cannot start)."""
-    if _cores() < 2 or "fork" not in multiprocessing.get_all_start_methods():
+def _start(tmp: Path) -> Helper | None:
+    if _cores() < 2 or not sys.executable:
         return None
-    helper = multiprocessing.get_context("fork").Process(
-        target=_draw_jobs, args=(out_dir, list(jobs), svg), name="evpipe-figures", daemon=True)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
     try:
-        with warnings.catch_warnings():
-            # Python >= 3.12 warns that a fork of a process with threads (numba's, DuckDB's)
-            # may deadlock in a child that takes their locks; the helper takes none of them
-            warnings.filterwarnings("ignore", category=DeprecationWarning,
-                                    message=".*fork.*")
-            helper.start()
+        with open(tmp / "stderr", "wb") as stderr:
+            process = subprocess.Popen(
+                [sys.executable, "-m", __name__], stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL, stderr=stderr, env=env,
+            )
     except OSError as exc:
         log.info("no figure helper (%s); drawing every figure here", exc)
         return None
-    return helper
+    return Helper(process, tmp)
 
 
-def _draw_jobs(out_dir: Path, jobs: Sequence[Job], svg: bool) -> None:
-    """The helper's work: draw its jobs."""
+def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
+    """Give the helper its jobs; False when it is already gone."""
+    path = helper.tmp / "jobs.pkl"
+    path.write_bytes(pickle.dumps((str(out_dir), list(jobs), svg),
+                                  protocol=pickle.HIGHEST_PROTOCOL))
+    try:
+        helper.process.stdin.write(f"{path}\n".encode())
+        helper.process.stdin.close()
+    except OSError:
+        return False
+    return True
+
+
+def _finished(helper: Helper) -> bool:
+    """Wait for the helper; False (and the reason logged) when it did not draw everything."""
+    if helper.process.wait() == 0:
+        return True
+    lines = (helper.tmp / "stderr").read_text(errors="replace").strip().splitlines()
+    log.info("figure helper failed (%s); drawing its figures here",
+             lines[-1] if lines else f"exit status {helper.process.returncode}")
+    return False
+
+
+def main() -> None:
+    """The helper: wait for the path of a jobs pickle on stdin, then draw them."""
+    path = sys.stdin.readline().strip()
+    if not path:
+        return
+    out_dir, jobs, svg = pickle.loads(Path(path).read_bytes())
     for job in jobs:
-        draw(out_dir, *job, svg=svg)
+        draw(Path(out_dir), *job, svg=svg)
+
+
+if __name__ == "__main__":
+    main()
