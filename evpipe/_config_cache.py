@@ -19,6 +19,7 @@ import os
 import pickle
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -26,8 +27,9 @@ from omegaconf import DictConfig
 
 from evpipe._source import user_cache
 
-KEEP = 64  # entries kept: a study's configs and a test suite's fit, the folder stays small
+KEEP = 64  # entries kept, ~25 kB each
 SUFFIX = ".pickle"
+STALE_S = 600  # a write takes milliseconds: an older temporary file was left by a killed one
 
 
 def folder() -> Path:
@@ -70,8 +72,12 @@ def _plugins() -> list[str]:
     spec = importlib.util.find_spec("hydra_plugins")
     found = []
     for place in (spec.submodule_search_locations or []) if spec else []:
-        with os.scandir(place) as entries:
-            found += [f"{e.path}:{e.stat().st_mtime_ns}" for e in entries]
+        try:
+            with os.scandir(place) as entries:
+                found += [f"{e.path}:{e.stat(follow_symlinks=False).st_mtime_ns}"
+                          for e in entries]
+        except OSError:  # a search location that is gone adds no plugin
+            pass
     return sorted(found)
 
 
@@ -111,13 +117,17 @@ def write(name: str, cfg: DictConfig) -> None:
 
 
 def _prune(place: Path) -> None:
-    """Remove all but the newest `KEEP` entries."""
-    entries = []
-    for path in place.glob("*" + SUFFIX):
+    """Remove all but the newest `KEEP` entries, and partial writes older than `STALE_S`."""
+    entries, now_ns = [], time.time_ns()
+    for path in place.iterdir():
         try:
-            entries.append((path.stat().st_mtime_ns, path))
+            mtime_ns = path.stat().st_mtime_ns
         except FileNotFoundError:  # pruned by another process meanwhile
-            pass
+            continue
+        if path.suffix == SUFFIX:
+            entries.append((mtime_ns, path))
+        elif path.suffix == ".tmp" and now_ns - mtime_ns > STALE_S * 1e9:
+            path.unlink(missing_ok=True)  # its writer was killed
     for _, path in sorted(entries, reverse=True)[KEEP:]:
         path.unlink(missing_ok=True)
 

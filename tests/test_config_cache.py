@@ -4,6 +4,7 @@ to composing."""
 
 from __future__ import annotations
 
+import os
 import pickle
 import shutil
 
@@ -127,10 +128,16 @@ def test_an_extra_search_path_is_not_cached(cache, tmp_path):
     assert not entries(cache)
 
 
-def test_the_cache_keeps_the_newest_entries(cache, monkeypatch):
+def test_the_cache_keeps_the_newest_entries_and_no_stale_partial_write(cache, monkeypatch):
     monkeypatch.setattr(_config_cache, "KEEP", 2)
+    cache.mkdir(parents=True)
+    stale, fresh = cache / "killed.tmp", cache / "writing.tmp"
+    stale.write_bytes(b"partial")
+    fresh.write_bytes(b"partial")
+    os.utime(stale, (1e9, 1e9))
     for seed in (1, 2, 3):
         load_config([f"seed={seed}"])
     assert len(entries(cache)) == 2
+    assert fresh.exists() and not stale.exists()
     no_compose(monkeypatch)
     assert load_config(["seed=3"]).seed == 3
