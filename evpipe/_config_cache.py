@@ -1,4 +1,4 @@
-"""The composed-config cache: Hydra composes evpipe's config tree in 0.5-0.8 s, the same config
+"""The composed-config cache: Hydra composes evpipe's config tree in 0.5-1 s, the same config
 unpickled loads in ~10 ms, so `load_config` keeps each composition it makes.
 
 An entry is keyed by sha256 of every file under the config tree (path and bytes), the config
@@ -33,7 +33,8 @@ STALE_S = 600  # a write takes milliseconds: an older temporary file was left by
 
 
 def folder() -> Path:
-    """Where the entries live: beside numba's cache in the user's cache folder."""
+    """Where the entries live: evpipe's folder in the user's cache (shared with numba's cache
+    of a read-only install)."""
     return user_cache() / "config"
 
 
