@@ -183,6 +183,8 @@ def test_a_study_over_an_imported_car_stores_every_design(tmp_path):
     """+experiment=zoe_pareto: NSGA-II over the Zoe's pack size and gear ratio."""
     from evpipe import app
     from evpipe.db import Store
+    from evpipe.report import select_and_trace
+    from evpipe.report.data import load
 
     cfg = compose_cfg("+experiment=zoe_pareto", f"db.url=duckdb:///{tmp_path}/r.duckdb",
                       f"optimizer.checkpoint_dir={tmp_path}/ckpt", "optimizer.pop_size=6",
@@ -197,3 +199,8 @@ def test_a_study_over_an_imported_car_stores_every_design(tmp_path):
     metrics = store.metrics(run_id)
     energy = metrics[(metrics.scenario == "wltc3b") & (metrics.metric == "energy_wh_per_km")]
     assert energy.value.between(100.0, 200.0).all()
+    picks = select_and_trace(cfg, store, run_id).dropna(subset=["design_id"])
+    assert len(picks) and all(len(store.traces(int(i))) for i in picks.design_id)
+    # the report shows the study's variables, not the paper's aliases the car does not vary
+    assert load(store, run_id).variables == ["battery.energy_capacity_kwh",
+                                             "transmission.gear_ratio"]

@@ -97,6 +97,15 @@ def variable_bins(cfg: DictConfig) -> list[tuple[str, float, float, bool]]:
             for v in entries if float(v["high"]) > float(v["low"])]
 
 
+def varied(cfg: DictConfig, variables: list[str]) -> list[str]:
+    """The stored variables (`load_wide`) a run varied: every parameter in its designs'
+    params_json, and the aliases its problem declares (any alias when it declares none). The
+    other alias columns hold the config's value: an energy store's ns is not simulated at all."""
+    entries = OmegaConf.to_container(cfg.problem, resolve=True).get("variables") or []
+    names = {v["name"] for v in entries}
+    return [v for v in variables if v not in ALIASES or v in names or not names]
+
+
 def load_wide(store, run_id: str) -> tuple[pd.DataFrame, list[str]]:
     """All designs of a run with params expanded and `<scenario>.<metric>` columns; variables."""
     designs = store.designs(run_id)
@@ -147,6 +156,7 @@ def load(store, run_id: str) -> RunData:
     cfg = OmegaConf.create(run["config_yaml"])
     objectives = objectives_of(cfg)
     wide, variables = load_wide(store, run_id)
+    variables = varied(cfg, variables)
     wide, stored = mark_front(store, run_id, wide, objectives)
     selections = store.read_sql(
         f"SELECT rule, rank, design_id FROM selections WHERE run_id = {sql.literal(run_id)} "

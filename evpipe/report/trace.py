@@ -9,7 +9,7 @@ from omegaconf import DictConfig
 
 import evpipe
 from evpipe.decision import select
-from evpipe.report.data import load_wide, mark_front, objectives_of
+from evpipe.report.data import load_wide, mark_front, objectives_of, varied
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,7 @@ def select_and_trace(cfg: DictConfig, store, run_id: str) -> pd.DataFrame:
         return picks
     store.write_selections(run_id, chosen[["rule", "design_id", "rank"]])
     ids = sorted({int(i) for i in chosen["design_id"]})
-    X = wide.set_index("design_id").loc[ids, variables].reset_index(drop=True)
+    X = wide.set_index("design_id").loc[ids, varied(cfg, variables)].reset_index(drop=True)
     res = evpipe.simulate(cfg, X, traces=True)
     with store.session():
         for row, design_id in enumerate(ids):

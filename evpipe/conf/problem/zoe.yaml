@@ -10,3 +10,5 @@ objectives:
 constraints:
   - {key: acceleration.t_0_100_s, max: 12.0}         # no slower than 12 s to 100 km/h
   - {key: max_speed.max_speed_kmh, min: 115}         # reaches the 120 km/h test speed (-5 km/h)
+  - {key: wltc3b.max_speed_error_kmh, max: 5.0}      # follows the cycle it is scored on (its
+                                                     # 131 km/h peak: a slower car uses less)
