@@ -65,3 +65,15 @@ def postgres_schema() -> Iterator[str]:
         with engine.begin() as conn:
             conn.execute(sa.text(f"DROP SCHEMA {schema} CASCADE"))
         engine.dispose()
+
+
+def small_study(experiment: str, tmp_path):
+    """Run a 6 x 2 study of `experiment` into a DuckDB file under tmp_path: (cfg, store, run_id)."""
+    from evpipe import app
+    from evpipe.db import Store
+
+    cfg = compose_cfg(f"+experiment={experiment}", f"db.url=duckdb:///{tmp_path}/r.duckdb",
+                      f"optimizer.checkpoint_dir={tmp_path}/ckpt", "optimizer.pop_size=6",
+                      "optimizer.n_gen=2", "report=false")
+    store = Store(cfg.db.url)
+    return cfg, store, app.RUNNERS.lookup("optimize")(cfg, store, tmp_path)

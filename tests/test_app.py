@@ -21,7 +21,7 @@ from evpipe.db import Store
 from evpipe.decision.rules import KINDS
 from evpipe.optimize.algorithms import ALGORITHMS
 from evpipe.registry import Registry
-from tests.conftest import ROOT, compose_cfg
+from tests.conftest import ROOT, compose_cfg, small_study
 
 EXPERIMENTS = {"simulate": "paper_default", "optimize": "nedc_pareto",
                "calibrate": "paper_calibration", "reproduce": "paper_reproduction",
@@ -142,11 +142,7 @@ def test_bad_input_on_the_command_line_is_one_line_and_exit_2(tmp_path):
 
 
 def test_a_study_writes_the_contract_csvs_of_every_evaluated_design(tmp_path):
-    cfg = compose_cfg("+experiment=nedc_pareto", f"db.url=duckdb:///{tmp_path}/r.duckdb",
-                      f"optimizer.checkpoint_dir={tmp_path}/ckpt", "optimizer.pop_size=6",
-                      "optimizer.n_gen=2", "report=false")
-    store = Store(cfg.db.url)
-    run_id = app.RUNNERS.lookup("optimize")(cfg, store, tmp_path)
+    _, store, run_id = small_study("nedc_pareto", tmp_path)
     designs = pd.read_csv(tmp_path / "designs.csv")
     stored = store.designs(run_id)
     assert designs.columns.tolist() == ["design_id", "label", "ns", "np", "emf", "rg",

@@ -14,7 +14,7 @@ from evpipe.components.motor import _map_input_fraction, _map_output_fraction
 from evpipe.components.numerics import segment_table, table_value
 from evpipe.errors import ConfigError
 from evpipe.sim.layout import ENERGY_TERMS
-from tests.conftest import compose_cfg
+from tests.conftest import compose_cfg, small_study
 
 ZOE = ("vehicle=zoe_ze50",)
 # The Zoe's map (FASTSim 3.1.0) and the Model 3's (the same values, held: Step: Lower).
@@ -181,16 +181,10 @@ def test_refused_real_vehicle_configs_give_one_line_errors(overrides, message):
 
 def test_a_study_over_an_imported_car_stores_every_design(tmp_path):
     """+experiment=zoe_pareto: NSGA-II over the Zoe's pack size and gear ratio."""
-    from evpipe import app
-    from evpipe.db import Store
     from evpipe.report import select_and_trace
     from evpipe.report.data import load
 
-    cfg = compose_cfg("+experiment=zoe_pareto", f"db.url=duckdb:///{tmp_path}/r.duckdb",
-                      f"optimizer.checkpoint_dir={tmp_path}/ckpt", "optimizer.pop_size=6",
-                      "optimizer.n_gen=2", "report=false")
-    store = Store(cfg.db.url)
-    run_id = app.RUNNERS.lookup("optimize")(cfg, store, tmp_path)
+    cfg, store, run_id = small_study("zoe_pareto", tmp_path)
     designs = store.designs(run_id).set_index("design_id")
     assert len(designs) == 12 and (designs.status == "ok").all()
     params = designs.params_json.map(json.loads)
