@@ -30,7 +30,7 @@ PACKAGE = Path(__file__).resolve().parent
 PHYSICS = ("sim", "components", "scenarios")
 _CACHE_NAME = re.compile(r"numba-[0-9a-f]{16}")
 #: Seconds a variant's first compilation usually takes (2-core AMD EPYC, AVX2; docs "Performance").
-COMPILE_S = {"forward": 200, "fast": 240, "pmsm_abc": 40}
+COMPILE_S = {"forward": 350, "fast": 380, "pmsm_abc": 30}
 announced: set[str] = set()  # the variants this process has compiled (and said so)
 _variant = [""]  # the variant being dispatched, named in the compile notice
 
