@@ -246,7 +246,7 @@ class Evaluator:
         return pd.DataFrame({
             name: np.rint(column).astype("int64") if name in self.int_variables else column
             for name, column in zip(self.variables, values.T, strict=True)
-        })
+        }, index=pd.RangeIndex(len(X)))
 
     def stored(self, generation: int) -> pd.DataFrame | None:
         """The wide rows already stored for this run and generation (None if there are none)."""
@@ -357,7 +357,9 @@ def unique_rows(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     into them."""
     index: dict[tuple, int] = {}
     first, codes = [], np.empty(len(frame), dtype=np.int64)
-    for i, row in enumerate(zip(*(frame[c].tolist() for c in frame.columns), strict=True)):
+    rows = (zip(*(frame[c].tolist() for c in frame.columns), strict=True) if len(frame.columns)
+            else (() for _ in range(len(frame))))  # designs without variables: the config
+    for i, row in enumerate(rows):
         code = index.setdefault(row, len(first))
         if code == len(first):
             first.append(i)

@@ -20,7 +20,7 @@ from evpipe.components.base import check_value
 from evpipe.contract import ALIASES, PER_DESIGN
 from evpipe.errors import ConfigError
 from evpipe.settings import check_design_points, parameter_meta
-from evpipe.sim.api import scenarios
+from evpipe.sim.api import scenarios, validate
 
 INVALID_CV = 1e6  # violation of a failed design: finite and far above any real violation
 INVALID_F = 1e12  # objective value standing in for a missing one (only seen on invalid designs)
@@ -169,7 +169,22 @@ def design_points(cfg: DictConfig, store=None) -> dict[str, dict]:
         from evpipe.analysis.reuse import resolve_points
 
         points = resolve_points(points, store, cfg)
+    _check_simulated(cfg, points)
     return {str(p.pop("label", f"design_{i}")): p for i, p in enumerate(points)}
+
+
+def _check_simulated(cfg: DictConfig, points: list[dict]) -> None:
+    """Refuse a point that sets a parameter the car does not simulate, with the way out: the
+    paper's points (ns, np, emf) do not apply to an imported car's energy store or map."""
+    unused = validate(cfg)[0].unused
+    for i, point in enumerate(points):
+        for key in point:
+            path = ALIASES.get(key, key)
+            if path in unused:
+                raise ConfigError(
+                    f"design.points[{i}].{key}: {path} is not simulated by this car "
+                    f"(battery.kind={cfg.battery.kind}, motor.kind={cfg.motor.kind}); "
+                    "use design=as_configured, or points with its own parameters")
 
 
 

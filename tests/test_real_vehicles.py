@@ -198,3 +198,19 @@ def test_a_study_over_an_imported_car_stores_every_design(tmp_path):
     # the report shows the study's variables, not the paper's aliases the car does not vary
     assert load(store, run_id).variables == ["battery.energy_capacity_kwh",
                                              "transmission.gear_ratio"]
+
+
+def test_simulate_mode_runs_an_imported_car_as_configured(tmp_path, capsys):
+    """`evpipe vehicle=zoe_ze50 design=as_configured`; the paper's points are refused with the
+    way out."""
+    from evpipe import app
+    from evpipe.db import Store
+
+    store = Store(f"duckdb:///{tmp_path}/r.duckdb")
+    cfg = compose_cfg(*ZOE, "design=as_configured")
+    app.RUNNERS.lookup("simulate")(cfg, store, tmp_path)
+    designs = pd.read_csv(tmp_path / "designs.csv")
+    assert designs.label.tolist() == ["as_configured"] and designs.status.tolist() == ["ok"]
+    with pytest.raises(ConfigError, match=r"design.points\[0\].ns: .* use design=as_configured"):
+        app.RUNNERS.lookup("simulate")(compose_cfg(*ZOE), store, tmp_path)
+
