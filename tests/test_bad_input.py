@@ -174,6 +174,8 @@ def test_ctrl_c_inside_a_duckdb_statement_is_a_keyboard_interrupt(tmp_path):
     store = Store(str(tmp_path / "ev.duckdb"))
     run_id = store.start_run(**run_kwargs())
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    # Ctrl-C as in a terminal, also where the tests run as a background job (SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -181,6 +183,7 @@ def test_ctrl_c_inside_a_duckdb_statement_is_a_keyboard_interrupt(tmp_path):
                 conn.exec_driver_sql("SELECT count(*) FROM range(100000000000) a")
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     store.finish_run(run_id, "interrupted")  # the store is usable right after
     assert store.run(run_id)["status"] == "interrupted"
     store.write_designs(run_id, *batch(2))
@@ -263,6 +266,8 @@ CTRL_C_DURING_A_WRITE = """
 import os, signal, sys, threading, time
 from evpipe.db.store import Store
 from evpipe.app import main
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, not a background job
 
 write = Store.write_designs
 
