@@ -357,9 +357,7 @@ def unique_rows(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     into them."""
     index: dict[tuple, int] = {}
     first, codes = [], np.empty(len(frame), dtype=np.int64)
-    rows = (zip(*(frame[c].tolist() for c in frame.columns), strict=True) if len(frame.columns)
-            else (() for _ in range(len(frame))))  # designs without variables: the config
-    for i, row in enumerate(rows):
+    for i, row in enumerate(frame.itertuples(index=False, name=None)):  # () without variables
         code = index.setdefault(row, len(first))
         if code == len(first):
             first.append(i)
@@ -400,9 +398,12 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
 def _fixed_aliases(cfg: DictConfig, variables: list[str]) -> dict[str, float]:
     """The config's value of each alias that is not a design variable (its component's default
     where the config leaves it out, as for an energy store's ns and np, which it does not use)."""
-    model, _ = evpipe.validate(cfg)
-    return {alias: getattr(model.parts[path.split(".")[0]], path.split(".")[1])
-            for alias, path in ALIASES.items() if alias not in variables}
+    parts, fixed = evpipe.validate(cfg)[0].parts, {}
+    for alias, path in ALIASES.items():
+        if alias not in variables:
+            section, field = path.split(".")
+            fixed[alias] = getattr(parts[section], field)
+    return fixed
 
 
 def _plain(value):

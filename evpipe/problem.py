@@ -174,17 +174,12 @@ def design_points(cfg: DictConfig, store=None) -> dict[str, dict]:
 
 
 def _check_simulated(cfg: DictConfig, points: list[dict]) -> None:
-    """Refuse a point that sets a parameter the car does not simulate, with the way out: the
+    """Refuse a point that sets a parameter the car does not simulate, naming the point: the
     paper's points (ns, np, emf) do not apply to an imported car's energy store or map."""
-    unused = validate(cfg)[0].unused
+    model = validate(cfg)[0]
     for i, point in enumerate(points):
         for key in point:
-            path = ALIASES.get(key, key)
-            if path in unused:
-                raise ConfigError(
-                    f"design.points[{i}].{key}: {path} is not simulated by this car "
-                    f"(battery.kind={cfg.battery.kind}, motor.kind={cfg.motor.kind}); "
-                    "use design=as_configured, or points with its own parameters")
+            model.refuse_unused(f"design.points[{i}].{key}", ALIASES.get(key, key))
 
 
 

@@ -23,10 +23,13 @@ from numba import njit
 
 from evpipe.components.base import ConfigError, param
 from evpipe.components.numerics import (
+    TAB_DRIVE,
+    TAB_REGEN,
     TABLE_POINTS,
     TS,
     TV,
     TX,
+    constant_table,
     segment_table,
     sqrt,
     table_value,
@@ -109,7 +112,7 @@ class Motor:
         """The drive and regeneration efficiency tables (2, 4, TABLE_POINTS) of a map, each
         against the power fraction |P_shaft| / power_max_w on [0, 1]; unit tables otherwise."""
         if self.kind != "efficiency_map":
-            return np.stack([segment_table((0.0, 1.0), (1.0, 1.0), "linear")] * 2)
+            return np.stack([constant_table(1.0)] * 2)
         x = np.asarray(self.efficiency_power_fraction_points, float)
         eta = np.asarray(self.efficiency_values, float)
         how = self.efficiency_interpolation
@@ -237,7 +240,7 @@ def drive_torque_max_nm(m, tabs, wm, v_avail, p_elec_max_w, tabled):
     left out of the kernels' other copies).
     """
     if tabled and m.kind == KIND_MAP:
-        return _map_drive_torque_nm(m, tabs[0], wm, p_elec_max_w)
+        return _map_drive_torque_nm(m, tabs[TAB_DRIVE], wm, p_elec_max_w)
     inv_wm = 1.0 / wm if wm > 1e-9 else 0.0
     z2, inv_z2 = _impedance2(m, wm)
     t = m.cmax
@@ -261,7 +264,7 @@ def regen_torque_max_nm(m, tabs, wm, p_elec_chg_max_w, tabled):
     with speed). `tabs`, `tabled` as in `drive_torque_max_nm`.
     """
     if tabled and m.kind == KIND_MAP:
-        return _map_regen_torque_nm(m, tabs[1], wm, p_elec_chg_max_w)
+        return _map_regen_torque_nm(m, tabs[TAB_REGEN], wm, p_elec_chg_max_w)
     inv_wm = 1.0 / wm if wm > 1e-9 else 0.0
     t = m.cmax
     if wm > 1e-9:
@@ -291,6 +294,6 @@ def electrical_power_w(m, tabs, torque_nm, speed_rad_s, tabled):
     if tabled and m.kind == KIND_MAP:
         x = p_shaft / m.pmax
         if p_shaft >= 0.0:
-            return p_shaft / table_value(tabs[0], x)
-        return p_shaft * table_value(tabs[1], -x)
+            return p_shaft / table_value(tabs[TAB_DRIVE], x)
+        return p_shaft * table_value(tabs[TAB_REGEN], -x)
     return p_shaft + m.k * torque_nm * torque_nm

@@ -29,6 +29,9 @@ TABLE_POINTS = 24
 #: Rows of a compiled table (`segment_table`): breakpoint, value at the segment's start, slope
 #: over the segment, step at the segment's end.
 TX, TV, TS, TD = range(4)
+#: The batch tables (`Model.tables`): the motor's drive and regeneration efficiency maps, the
+#: battery's efficiency factor against C-rate.
+TAB_DRIVE, TAB_REGEN, TAB_BATTERY = range(3)
 
 
 def segment_table(points, values, interpolation: str):

@@ -92,17 +92,20 @@ def below_reference(wide: pd.DataFrame, references) -> pd.Series:
 def variable_bins(cfg: DictConfig) -> list[tuple[str, float, float, bool]]:
     """(name, low, high, is_integer) of the problem's variables: near-duplicates share their
     integers and lie in the same 1 % of each real variable's range."""
-    entries = OmegaConf.to_container(cfg.problem, resolve=True).get("variables") or []
     return [(v["name"], float(v["low"]), float(v["high"]), v.get("type") == "int")
-            for v in entries if float(v["high"]) > float(v["low"])]
+            for v in _problem_variables(cfg) if float(v["high"]) > float(v["low"])]
+
+
+def _problem_variables(cfg: DictConfig) -> list[dict]:
+    """The entries of `cfg.problem.variables`."""
+    return OmegaConf.to_container(cfg.problem, resolve=True).get("variables") or []
 
 
 def varied(cfg: DictConfig, variables: list[str]) -> list[str]:
     """The stored variables (`load_wide`) a run varied: every parameter in its designs'
     params_json, and the aliases its problem declares (any alias when it declares none). The
     other alias columns hold the config's value: an energy store's ns is not simulated at all."""
-    entries = OmegaConf.to_container(cfg.problem, resolve=True).get("variables") or []
-    names = {v["name"] for v in entries}
+    names = {v["name"] for v in _problem_variables(cfg)}
     return [v for v in variables if v not in ALIASES or v in names or not names]
 
 

@@ -68,6 +68,15 @@ class Model:
             found |= {f"motor.{k}" for k in PMSM_ONLY} | {"inverter.modulation_max"}
         return found
 
+    def refuse_unused(self, key: str, path: str) -> None:
+        """A one-line error when `key` sets `path`, a parameter this configuration does not
+        simulate."""
+        if path in self.unused:
+            battery, motor = self.parts["battery"].kind, self.parts["motor"].kind
+            raise ConfigError(f"{key}: {path} is not simulated with battery.kind={battery}, "
+                              f"motor.kind={motor}; use design=as_configured for the car as "
+                              "configured, or its own parameters")
+
     def base_vector(self) -> np.ndarray:
         return np.array([getattr(self.parts[k.split(".")[0]], k.split(".")[1]) for k in PARAMS],
                         dtype=float)
@@ -109,13 +118,9 @@ def canonical(name: str) -> str:
 def param_matrix(model: Model, designs: pd.DataFrame) -> np.ndarray:
     """One parameter row per design: the base config with the design's columns substituted."""
     matrix = np.tile(model.base_vector(), (len(designs), 1))
-    unused = model.unused
     for column in designs.columns:
         path = canonical(column)
-        if path in unused:
-            raise ConfigError(f"design variable {column!r}: {path} is not simulated with "
-                              f"battery.kind={model.parts['battery'].kind}, "
-                              f"motor.kind={model.parts['motor'].kind}")
+        model.refuse_unused(f"design variable {column!r}", path)
         meta = _FIELD_META[path]
         values = designs[column].to_numpy()
         for row in _suspect_rows(values, meta):  # check_value gives the one-line message

@@ -21,7 +21,7 @@ from evpipe.components.motor import (
     motor_consts,
     regen_torque_max_nm,
 )
-from evpipe.components.numerics import table_value
+from evpipe.components.numerics import TAB_BATTERY, table_value
 from evpipe.components.transmission import gear_consts, shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import (
     aero_coeff_kg_m,
@@ -36,9 +36,6 @@ from evpipe.sim.layout import OUTPUTS, P
 
 # Failure codes (0 = ok); the Python side turns them into one-line reasons.
 FAIL_NONFINITE, FAIL_DEPLETED, FAIL_POWER, FAIL_SOC_MIN = 1, 2, 3, 4
-#: The batch tables (`Model.tables`): the motor's drive and regeneration efficiency maps, the
-#: battery's efficiency factor against C-rate.
-TAB_DRIVE, TAB_REGEN, TAB_BATTERY = 0, 1, 2
 #: Without a motor speed limit, the envelopes are tabulated up to this car speed [m/s].
 ENVELOPE_SPEED_MAX_MPS = 100.0
 V10_S = 10.0  # V10 is the speed at this time [s] ...
