@@ -2,11 +2,27 @@
 
 __version__ = "0.1.0"
 
+import importlib
+
 from evpipe._source import configure_numba  # noqa: E402  (before any kernel is compiled)
 
 configure_numba()
 
-from evpipe.config import load_config  # noqa: E402
-from evpipe.sim.api import SimResult, model_hash, simulate, validate  # noqa: E402
+#: The public API by the module that defines it, imported on first use: `import evpipe` stays
+#: light for what needs none of it (the report's figure helper, command-line help).
+_API = {"SimResult": "evpipe.sim.api", "load_config": "evpipe.config",
+        "model_hash": "evpipe.sim.api", "simulate": "evpipe.sim.api", "validate": "evpipe.sim.api"}
 
 __all__ = ["SimResult", "__version__", "load_config", "model_hash", "simulate", "validate"]
+
+
+def __getattr__(name: str):
+    if name not in _API:
+        raise AttributeError(f"module 'evpipe' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_API[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})

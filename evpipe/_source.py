@@ -47,13 +47,15 @@ def physics_digest() -> str:
 
 
 def configure_numba() -> None:
-    """Keyed cache folder and wide vectors (each unless the user chose their own), then reload."""
+    """Keyed cache folder and wide vectors (each unless the user chose their own), as numba's
+    environment variables: numba reads them when it is imported, and reloads them here when it
+    was imported before evpipe."""
     if "NUMBA_CACHE_DIR" not in os.environ:
         os.environ["NUMBA_CACHE_DIR"] = str(_cache_folder())
     _prefer_wide_vectors()
-    import numba
-
-    numba.config.reload_config()
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        numba.config.reload_config()
 
 
 def _cache_folder(package: Path = PACKAGE) -> Path:

@@ -1,6 +1,8 @@
 """Reports from a tiny study stored through the real Store and simulator."""
 
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 from pathlib import Path
@@ -239,6 +241,19 @@ def test_figures_are_split_between_the_processes_by_drawing_time():
 
     largest = max(render.DRAW_COST.values())
     assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest
+
+
+def test_the_figure_helper_imports_only_what_draws():
+    """The helper is a fresh interpreter: importing it must not pull in the simulator, numba or
+    the database (their imports were most of its start-up), and the public API stays reachable."""
+    code = ("import sys, evpipe.report.render; heavy = ['numba', 'sqlalchemy', 'duckdb', "
+            "'evpipe.sim.api', 'evpipe.report.write']; print([m for m in heavy if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    assert evpipe.simulate.__module__ == "evpipe.sim.api" and "simulate" in dir(evpipe)
+    assert write_report.__module__ == "evpipe.report.write"
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        evpipe.nothing  # noqa: B018
 
 
 def test_parallel_draws_the_pareto_set_as_one_collection_under_the_picks():

@@ -62,9 +62,9 @@ def helper_process() -> Iterator[Helper | None]:
 
 #: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
 #: the function that draws it; what is not listed counts as 0.5.
-DRAW_COST = {"scatter_matrix": 0.65, "traces": 1.0, "parallel": 0.35, "fronts_2d": 0.35,
-             "convergence": 0.15}
-HELPER_START = 0.8  # the helper's interpreter start (CPU s) that the database read does not hide
+DRAW_COST = {"scatter_matrix": 0.5, "traces": 0.5, "parallel": 0.22, "fronts_2d": 0.23,
+             "convergence": 0.1}
+HELPER_START = 0.3  # the helper's interpreter start (CPU s) that the database read does not hide
 
 
 def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
