@@ -114,14 +114,17 @@ def test_warm_compiles_with_one_notice_then_starts_from_the_cache(tmp_path):
 
 
 def test_a_start_imports_only_what_every_run_needs():
-    """`import evpipe` (what a dask worker or a script needs to simulate) loads neither Hydra nor
-    the database; the command line loads none of the libraries only some modes use."""
-    code = ("import json, sys; import evpipe; lib = set(sys.modules); import evpipe.app; "
-            "print(json.dumps([sorted(lib), sorted(sys.modules)]))")
+    """`import evpipe` loads none of the simulator until it is used; `evpipe.simulate` (what a
+    dask worker or a script needs to simulate) loads neither Hydra nor the database; the command
+    line loads none of the libraries only some modes use."""
+    code = ("import json, sys; import evpipe; bare = set(sys.modules); evpipe.simulate; "
+            "lib = set(sys.modules); import evpipe.app; "
+            "print(json.dumps([sorted(bare), sorted(lib), sorted(sys.modules)]))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
                           capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    lib, app = map(set, json.loads(done.stdout))
+    bare, lib, app = map(set, json.loads(done.stdout))
+    assert not bare & {"numba", "pandas", "evpipe.sim.api"}
     assert {"numba", "pandas", "evpipe.sim.api"} <= lib and "hydra" in app
     assert not lib & {"hydra", "sqlalchemy", "duckdb", *MODE_ONLY}
     assert not app & set(MODE_ONLY)
