@@ -15,6 +15,11 @@ The forward kernel runs designs in SIMD lanes. LLVM's tuning for recent Intel co
 256-bit vectors; on AVX-512 machines evpipe asks for 512-bit ones (8 designs per instruction,
 ~1.4x faster kernels, measured) by compiling for the host's features minus `prefer-256-bit`.
 A user's own NUMBA_CPU_FEATURES or NUMBA_CPU_NAME is left alone.
+
+The kernels' OpenMP threads sleep while they wait for work (OMP_WAIT_POLICY=PASSIVE) instead of
+spinning: where other processes share the cores, a spinning thread holds the core that the
+thread it waits for needs. A 100 x 100 study at load 2-3 on a 2-core machine took 22 s spinning
+and 7-8 s sleeping (measured alternated); on a quiet machine the wall time is the same.
 """
 
 import hashlib
@@ -47,12 +52,14 @@ def physics_digest() -> str:
 
 
 def configure_numba() -> None:
-    """Keyed cache folder and wide vectors (each unless the user chose their own), as numba's
-    environment variables: numba reads them when it is imported, and reloads them here when it
-    was imported before evpipe."""
+    """Keyed cache folder, wide vectors and sleeping worker threads (each unless the user chose
+    their own), as environment variables: numba reads them when it is imported, and reloads them
+    here when it was imported before evpipe; OpenMP reads its own when the first parallel kernel
+    starts its threads."""
     if "NUMBA_CACHE_DIR" not in os.environ:
         os.environ["NUMBA_CACHE_DIR"] = str(_cache_folder())
     _prefer_wide_vectors()
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     numba = sys.modules.get("numba")
     if numba is not None:
         numba.config.reload_config()

@@ -128,3 +128,15 @@ def test_a_start_imports_only_what_every_run_needs():
     assert {"numba", "pandas", "evpipe.sim.api"} <= lib and "hydra" in app
     assert not lib & {"hydra", "sqlalchemy", "duckdb", *MODE_ONLY}
     assert not app & set(MODE_ONLY)
+
+
+@pytest.mark.parametrize("given", [None, "ACTIVE"])
+def test_kernel_threads_sleep_while_they_wait_unless_the_user_says_otherwise(given):
+    """Spinning OpenMP threads took 3x the wall time of a study on a shared 2-core machine."""
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if given:
+        env["OMP_WAIT_POLICY"] = given
+    code = "import os, evpipe; print(os.environ['OMP_WAIT_POLICY'])"
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True, env=env,
+                          capture_output=True, timeout=300)
+    assert done.stdout.strip() == (given or "PASSIVE"), done.stderr[-2000:]
