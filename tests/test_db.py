@@ -243,6 +243,10 @@ def test_wide_metrics_and_view_agree_with_long_metrics(store):
         assert wide.loc[ids[r], f"{sc}.{metric}"] == value
         assert view.loc[ids[r], view_column(sc, metric)] == value
     assert wide.loc[ids[2]].isna().all()
+    some = store.metrics(run_id, wide=True, design_ids=[ids[3], ids[1]]).set_index("design_id")
+    assert list(some.index) == [ids[1], ids[3]]
+    pd.testing.assert_frame_equal(some, wide.loc[[ids[1], ids[3]], some.columns])
+    assert store.metrics(run_id, design_ids=[ids[2]]).empty  # failed: no metrics stored
 
 
 # cache ------------------------------------------------------------------------------------------

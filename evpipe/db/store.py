@@ -528,8 +528,10 @@ class Store:
         with self.db.begin() as conn:
             return [int(i) for i in conn.execute(query).scalars()]
 
-    def metrics(self, run_id: str | None = None, wide: bool = False) -> pd.DataFrame:
-        """Metrics in long form, or wide: one row per design, `<scenario>.<metric>` columns."""
+    def metrics(self, run_id: str | None = None, wide: bool = False,
+                design_ids: Iterable[int] | None = None) -> pd.DataFrame:
+        """Metrics in long form, or wide: one row per design, `<scenario>.<metric>` columns (of
+        one run, or all; of the given design ids, or all)."""
         m = s.metrics
         columns = (m.c.design_id, (m.c.scenario + "." + m.c.metric).label("column"),
                    m.c.value) if wide else (m,)
@@ -542,6 +544,9 @@ class Store:
         if run_id is not None:
             query = query.where(s.designs.c.run_id == run_id)
             ids_query = ids_query.where(s.designs.c.run_id == run_id)
+        if design_ids is not None:
+            wanted = s.designs.c.design_id.in_(sorted({int(i) for i in design_ids}))
+            query, ids_query = query.where(wanted), ids_query.where(wanted)
         with self.db.begin() as conn:
             long = _frame(conn.execute(query), _METRIC_DTYPES)
             ids = conn.execute(ids_query).scalars().all()

@@ -109,14 +109,16 @@ def varied(cfg: DictConfig, variables: list[str]) -> list[str]:
     return [v for v in variables if v not in ALIASES or v in names or not names]
 
 
-def load_wide(store, run_id: str) -> tuple[pd.DataFrame, list[str]]:
-    """All designs of a run with params expanded and `<scenario>.<metric>` columns; variables."""
-    designs = store.designs(run_id)
+def load_wide(store, run_id: str, design_ids: list[int] | None = None
+              ) -> tuple[pd.DataFrame, list[str]]:
+    """All designs of a run (or those of `design_ids`) with params expanded and
+    `<scenario>.<metric>` columns; variables."""
+    designs = store.designs(run_id, design_ids=design_ids)
     params = [json.loads(p or "{}") for p in designs["params_json"]]
     extras = sorted({k for p in params for k in p})
     for key in extras:
         designs[key] = [float(p[key]) if key in p else np.nan for p in params]
-    metrics = store.metrics(run_id, wide=True)
+    metrics = store.metrics(run_id, wide=True, design_ids=design_ids)
     wide = designs.merge(metrics, on="design_id", how="left")
     return wide, [*ALIASES, *extras]
 

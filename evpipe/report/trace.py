@@ -20,8 +20,8 @@ def select_and_trace(cfg: DictConfig, store, run_id: str) -> pd.DataFrame:
     design with traces and store them. Returns `select`'s frame (rules without a candidate
     have design_id NA and the reason in `message`)."""
     objectives = objectives_of(cfg)
-    with store.session():
-        wide, variables = load_wide(store, run_id)
+    with store.session():  # a stored Pareto set is all that is read of the designs
+        wide, variables = load_wide(store, run_id, store.pareto_ids(run_id) or None)
         wide, _ = mark_front(store, run_id, wide, objectives)
     picks = select(cfg, wide[wide["front"]], objectives)
     chosen = picks.dropna(subset=["design_id"])
