@@ -1,8 +1,10 @@
 """Reports from a tiny study stored through the real Store and simulator."""
 
+import os
 import re
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 from pathlib import Path
@@ -145,11 +147,13 @@ def _figure_bytes(out: Path) -> dict[str, bytes]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("helper", ["one core", "helper fails"])
+@pytest.mark.parametrize("helper", ["one core", "busy machine", "helper fails"])
 def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkeypatch, helper):
     store, _, run_id, _, index = study
     if helper == "one core":
         monkeypatch.setattr(render, "_cores", lambda: 1)
+    elif helper == "busy machine":  # the helper is started, then stopped before it draws
+        monkeypatch.setattr(render, "others_cores", lambda h: 2.0)
     else:  # the helper exits with an error at once: this process draws its figures
         monkeypatch.setattr(render.sys, "executable", "false")
     again = write_report(store, run_id, tmp_path / "again", svg=True)
@@ -241,6 +245,23 @@ def test_figures_are_split_between_the_processes_by_drawing_time():
 
     largest = max(render.DRAW_COST.values())
     assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest
+
+
+def test_the_cores_others_kept_busy_come_from_two_cpu_readings(monkeypatch):
+    """(machine busy s, this report's CPU s, time s): what the machine did beyond the report."""
+    busy, ours, at = render._cpu_reading(os.getpid())  # this process counted twice: >= its CPU
+    assert busy > 0 and ours >= time.process_time() and abs(at - time.monotonic()) < 1
+    helper = render.Helper(process=type("P", (), {"pid": 1})(), tmp=Path("."),
+                           started=(10.0, 1.0, 100.0))
+    readings = {"now": (11.5, 1.5, 101.0)}
+    monkeypatch.setattr(render, "_cpu_reading", lambda pid: readings["now"])
+    assert render.others_cores(helper) == pytest.approx(1.0)
+    readings["now"] = (10.2, 1.2, 101.0)  # the report alone kept the machine busy
+    assert render.others_cores(helper) == 0.0
+    readings["now"] = (10.1, 1.0, 100.05)  # too short to tell
+    assert render.others_cores(helper) == 0.0
+    readings["now"] = None  # no /proc
+    assert render.others_cores(helper) == 0.0
 
 
 def test_the_figure_helper_imports_only_what_draws():

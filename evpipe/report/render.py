@@ -8,6 +8,12 @@ imports overlap with that; it then reads the path of a pickle of its jobs on std
 thread of the study and no open database, and it does not re-run the caller's script. Whatever
 the helper did not draw (no second core, it could not start, it failed) is drawn here, so the
 files are the same either way.
+
+Where other processes keep the cores busy, two processes of this report would share what the
+scheduler gives it, about one core, and the helper's start would be lost time. So the CPU time
+the machine spends besides this report is measured while the database is read (`/proc/stat`):
+where it kept more than all cores but one and a half busy (half a core of two), the helper is
+stopped and every figure is drawn here.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import pickle
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -35,10 +42,12 @@ Job = tuple[str, Callable[..., Figure], tuple]
 
 @dataclass
 class Helper:
-    """A started helper process and the folder its jobs and messages go through."""
+    """A started helper process, the folder its jobs and messages go through, and the CPU
+    reading (`_cpu_reading`) taken when it started."""
 
     process: subprocess.Popen
     tmp: Path
+    started: tuple[float, float, float] | None = None
 
 
 def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
@@ -106,11 +115,44 @@ def _start(tmp: Path) -> Helper | None:
     except OSError as exc:
         log.info("no figure helper (%s); drawing every figure here", exc)
         return None
-    return Helper(process, tmp)
+    return Helper(process, tmp, _cpu_reading(process.pid))
+
+
+def _cpu_reading(pid: int) -> tuple[float, float, float] | None:
+    """CPU seconds the machine spent busy (steal included), CPU seconds of this process and of
+    process `pid`, and the monotonic time; None where /proc cannot tell."""
+    try:
+        ticks = [int(t) for t in Path("/proc/stat").read_text().split(None, 9)[1:9]]
+        theirs = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, ValueError, IndexError):
+        return None
+    hz = os.sysconf("SC_CLK_TCK")
+    busy = sum(ticks) - ticks[3] - ticks[4]  # user .. steal, less idle and iowait
+    return busy / hz, time.process_time() + (int(theirs[11]) + int(theirs[12])) / hz, time.monotonic()
+
+
+def others_cores(helper: Helper) -> float:
+    """Cores the rest of the machine kept busy since the helper started (0 if unknown or too
+    short a time to tell)."""
+    now = _cpu_reading(helper.process.pid)
+    if helper.started is None or now is None or now[2] - helper.started[2] < MIN_READING_S:
+        return 0.0
+    (busy0, ours0, t0), (busy1, ours1, t1) = helper.started, now
+    return max((busy1 - busy0) - (ours1 - ours0), 0.0) / (t1 - t0)
+
+
+MIN_READING_S = 0.1  # a shorter reading is a few clock ticks: too coarse to tell
 
 
 def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
-    """Give the helper its jobs; False when it is already gone."""
+    """Give the helper its jobs; False when it is already gone, or stopped because other
+    processes keep the cores busy."""
+    busy = others_cores(helper)
+    if busy > _cores() - 1.5:
+        log.info("other processes kept %.1f of %d cores busy: drawing every figure here", busy,
+                 _cores())
+        helper.process.kill()
+        return False
     path = helper.tmp / "jobs.pkl"
     path.write_bytes(pickle.dumps((str(out_dir), list(jobs), svg),
                                   protocol=pickle.HIGHEST_PROTOCOL))
