@@ -264,6 +264,32 @@ def test_the_cores_others_kept_busy_come_from_two_cpu_readings(monkeypatch):
     assert render.others_cores(helper) == 0.0
 
 
+def test_reports_and_studies_freeze_the_heap_only_while_they_run():
+    """Inside `frozen()` collections skip the objects alive on entry; nesting unfreezes once."""
+    import gc
+
+    from evpipe.heap import frozen
+
+    before = gc.get_freeze_count()
+    kept = [[] for _ in range(100)]
+    with frozen():
+        assert gc.get_freeze_count() >= before + len(kept)
+        with frozen():
+            pass
+        assert gc.get_freeze_count() >= before + len(kept)
+    assert gc.get_freeze_count() == before
+
+
+def test_below_reference_names_every_test_a_design_missed():
+    from evpipe.report.data import below_reference
+
+    wide = pd.DataFrame({"a.max_speed_kmh": [100.0, 118.0, 130.0],
+                         "b.max_speed_kmh": [50.0, 60.0, 48.0]})
+    missed = below_reference(wide, [("a", 120.0), ("b", 60.0)])
+    assert missed.tolist() == ["a, b", "a", "b"]
+    assert below_reference(wide, []).tolist() == ["", "", ""]
+
+
 def test_the_figure_helper_imports_only_what_draws():
     """The helper is a fresh interpreter: importing it must not pull in the simulator, numba or
     the database (their imports were most of its start-up), and the public API stays reachable."""

@@ -36,6 +36,7 @@ from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from evpipe.db.store import utc_now
 from evpipe.errors import ConfigError
 from evpipe.evaluate import unique_rows
+from evpipe.heap import frozen
 from evpipe.problem import Problem
 from evpipe.progress import study_line
 from evpipe.runinfo import deferred_interrupt
@@ -224,7 +225,7 @@ def run_generations(
                                                   stored_generations[1])
     if state.generation == 0:
         save_checkpoint(state, checkpoint)  # a stop in the first generations can be resumed
-    with study_line(state, run_id) as progress:
+    with frozen(), study_line(state, run_id) as progress:
         try:
             while algorithm.has_next():
                 pop = algorithm.ask()

@@ -81,12 +81,11 @@ def reference_speeds(cfg: DictConfig, wide: pd.DataFrame) -> list[tuple[str, flo
 
 def below_reference(wide: pd.DataFrame, references) -> pd.Series:
     """Per design: the tests whose reference speed it did not reach, joined ('' if none)."""
-    missed = [[] for _ in range(len(wide))]
+    missed = np.full(len(wide), "", dtype=object)
     for test, speed in references:
         short = (wide[f"{test}.max_speed_kmh"] < speed - REFERENCE_TOLERANCE_KMH).to_numpy()
-        for i in np.flatnonzero(short):
-            missed[i].append(test)
-    return pd.Series([", ".join(m) for m in missed], index=wide.index)
+        missed[short] = [f"{m}, {test}" if m else test for m in missed[short]]
+    return pd.Series(missed, index=wide.index)
 
 
 def variable_bins(cfg: DictConfig) -> list[tuple[str, float, float, bool]]:

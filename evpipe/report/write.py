@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 
 from evpipe.analysis import report as analysis_report
 from evpipe.decision import DecisionError, select
+from evpipe.heap import frozen
 from evpipe.report import figures, sql
 from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
@@ -190,7 +191,13 @@ def write_report(store, run_id: str, out_root: Path | str = "reports",
     report."""
     if store.run(run_id)["mode"] == "sensitivity":
         return analysis_report.write_sensitivity_report(store, run_id, out_root, out_dir, svg)
-    run_id = analysis_report.shown_run(store, run_id)
+    with frozen():
+        return _write(store, analysis_report.shown_run(store, run_id), out_root, out_dir, svg)
+
+
+def _write(store, run_id: str, out_root: Path | str, out_dir: Path | str | None,
+           svg: bool) -> Path:
+    """`write_report` of a study's run."""
     with helper_process() as helper:  # it starts up while the database is read
         with store.session():  # every read in one open of the database
             data = load(store, run_id)
