@@ -294,7 +294,8 @@ def test_the_figure_helper_imports_only_what_draws():
     """The helper is a fresh interpreter: importing it must not pull in the simulator, numba or
     the database (their imports were most of its start-up), and the public API stays reachable."""
     code = ("import sys, evpipe.report.render; heavy = ['numba', 'sqlalchemy', 'duckdb', "
-            "'evpipe.sim.api', 'evpipe.report.write']; print([m for m in heavy if m in sys.modules])")
+            "'evpipe.sim.api', 'evpipe.report.write']; "
+            "print([m for m in heavy if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
     assert evpipe.simulate.__module__ == "evpipe.sim.api" and "simulate" in dir(evpipe)

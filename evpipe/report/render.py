@@ -128,7 +128,8 @@ def _cpu_reading(pid: int) -> tuple[float, float, float] | None:
         return None
     hz = os.sysconf("SC_CLK_TCK")
     busy = sum(ticks) - ticks[3] - ticks[4]  # user .. steal, less idle and iowait
-    return busy / hz, time.process_time() + (int(theirs[11]) + int(theirs[12])) / hz, time.monotonic()
+    ours = time.process_time() + (int(theirs[11]) + int(theirs[12])) / hz  # utime, stime
+    return busy / hz, ours, time.monotonic()
 
 
 def others_cores(helper: Helper) -> float:
