@@ -74,6 +74,7 @@ def helper_process() -> Iterator[Helper | None]:
 DRAW_COST = {"scatter_matrix": 0.5, "traces": 0.5, "parallel": 0.22, "fronts_2d": 0.23,
              "convergence": 0.1}
 HELPER_START = 0.3  # the helper's interpreter start (CPU s) that the database read does not hide
+MIN_READING_S = 0.1  # a shorter CPU reading is a few clock ticks: too coarse to tell
 
 
 def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
@@ -140,9 +141,6 @@ def others_cores(helper: Helper) -> float:
         return 0.0
     (busy0, ours0, t0), (busy1, ours1, t1) = helper.started, now
     return max((busy1 - busy0) - (ours1 - ours0), 0.0) / (t1 - t0)
-
-
-MIN_READING_S = 0.1  # a shorter reading is a few clock ticks: too coarse to tell
 
 
 def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
