@@ -5,11 +5,11 @@
 
 What `make run` does after composing the config, in a temporary directory: open a fresh
 results store (a DuckDB file, or `--db memory`), run the study, then `select_and_trace` and
-`write_report` (the report goes into the temporary directory). Prints the machine (cores, CPU,
-vector features, load), the hypervolume and feasible count every 10 generations, the time of
-each part (wall and CPU time), and one JSON line: {"benchmark": "study", ..., "wall_s": ...,
-"study_s": ..., "select_trace_s": ..., "report_s": ..., "report_cpu_s": ..., "machine":
-{...}}; `wall_s` is the whole thing.
+`write_report` (the report goes into the temporary directory); the modules are imported before
+any clock starts. Prints the machine (cores, CPU, vector features, load), the hypervolume and
+feasible count every 10 generations, the time of each part (wall and CPU time), and one JSON
+line: {"benchmark": "study", ..., "wall_s": ..., "study_s": ..., "select_trace_s": ...,
+"report_s": ..., "report_cpu_s": ..., "machine": {...}}; `wall_s` is the whole thing.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from machine import describe, machine  # benchmarks/machine.py, beside this scri
 from tabulate import tabulate
 
 import evpipe
+import evpipe.report.write  # noqa: F401  (imports are not timed: evpipe.report loads on first use)
 from evpipe import report
 from evpipe.db import Store
 from evpipe.optimize import main
