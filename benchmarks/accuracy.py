@@ -79,13 +79,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1000, help="designs (half per box)")
     parser.add_argument("--json", action="store_true", help="print the JSON line at the end")
+    parser.add_argument("overrides", nargs="*",
+                        help="config overrides of the tested settings, e.g. sim.dt_s=0.2")
     args = parser.parse_args()
     info = machine()
     print(describe(info))
     table = sample(args.n)
     scenarios = f"scenario=[{','.join(CYCLES)}]"
     start = time.perf_counter()
-    tested = evpipe.simulate(config(scenarios), table).wide()
+    tested = evpipe.simulate(config(scenarios, *args.overrides), table).wide()
     tested_s = time.perf_counter() - start
     start = time.perf_counter()
     reference = evpipe.simulate(config(scenarios, *REFERENCE), table).wide()
@@ -99,6 +101,7 @@ def main() -> None:
           f"{reference_s:.1f} s for {args.n} designs")
     if args.json:
         print(json.dumps({"benchmark": "accuracy", "designs": args.n,
+                          "overrides": args.overrides,
                           "worst_ratio": max(r["worst_ratio"] for r in rows),
                           "all_within": all(r["ok"] for r in rows),
                           "status_agreement": agreement, "rows": rows, **info}))

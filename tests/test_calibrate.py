@@ -75,7 +75,10 @@ def test_run_is_stored_like_any_other(recovered):
     designs = store.designs(run_id)
     assert len(designs) == 2 * designs.generation.nunique()  # both points at every evaluation
     residuals = pd.read_csv(tmp_path / "residuals.csv")
-    assert residuals.within.all() and (residuals.residual.abs() < 0.05).all()
+    # Within a tenth of each tolerance: a step near the motor's speed limit is taken whole or in
+    # sub-steps by a threshold, so the metrics are smooth in the parameters only to a few
+    # hundredths of a tolerance, and the least squares lands that close to the targets.
+    assert residuals.within.all() and (residuals.residual.abs() < 0.1).all()
     written = pd.read_csv(tmp_path / "designs.csv")  # the run directory's contract files
     assert written["design_id"].tolist() == designs["design_id"].tolist()
     assert written["label"].tolist() == [f"g{g}-{k % 2}" for k, g in

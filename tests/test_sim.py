@@ -146,6 +146,45 @@ def test_dt_convergence():
         assert abs(_metric(fine, scenario, "soc_end") - _metric(coarse, scenario, "soc_end")) < 1e-3
 
 
+# A car whose voltage limit drops the torque from full to zero within about 0.2 km/h, at
+# 46.1 km/h (its no-load speed), below every cycle's and test's top speed.
+CLIFF = {"ns": 81, "np": 6, "emf": 1.601, "rg": 11.044}
+
+
+@pytest.fixture(scope="module")
+def cliff():
+    """The CLIFF car at the default step and at a tenth of it, over NEDC and the tests."""
+    return {dt: _run([CLIFF], f"sim.dt_s={dt}", f"sim.trace_dt_s={dt}", "sim.path=forward",
+                     traces=["max_speed"])
+            for dt in (0.1, 0.01)}
+
+
+def test_voltage_limit_holds_the_car_on_its_balance_of_forces(cliff):
+    """The steep fall of the envelope is not jumped over: at the default step the car settles at
+    the same top speed, and draws the same peak power, as at a tenth of the step."""
+    coarse, fine = cliff[0.1], cliff[0.01]
+    for scenario, metric, tol in [("max_speed", "max_speed_kmh", 0.1),
+                                  ("max_speed", "peak_power_kw", 0.5),
+                                  ("nedc", "peak_power_kw", 0.5),
+                                  ("nedc", "max_speed_error_kmh", 0.3),
+                                  ("acceleration", "v10_kmh", 0.2)]:
+        assert _metric(coarse, scenario, metric) == pytest.approx(
+            _metric(fine, scenario, metric), abs=tol), (scenario, metric)
+    assert _metric(coarse, "max_speed", "max_speed_kmh") < 46.2
+    # Settled: no limit cycle at the fall (it jumped by about 1 km/h from step to step), only
+    # the slow drift of the fall itself as the pack's voltage sinks.
+    tr = coarse.traces[coarse.traces.time_s > 60.0]
+    assert tr.speed_kmh.diff().abs().max() < 0.002
+    assert tr.speed_kmh.max() - tr.speed_kmh.min() < 0.05
+    assert tr.torque_nm.std() < 0.05 * tr.torque_nm.mean()
+
+
+def test_sub_steps_at_the_voltage_limit_keep_the_energy_balance(cliff):
+    e = cliff[0.1].energy.set_index("scenario")
+    losses = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
+    assert np.allclose(losses, e.e_chemical_j, rtol=1e-9)
+
+
 def test_traces_follow_the_reference(paper):
     tr = paper.traces[(paper.traces.row == 0) & (paper.traces.scenario == "nedc")]
     assert tr.time_s.iloc[-1] == pytest.approx(1179.0)

@@ -256,6 +256,14 @@ def drive_torque_max_nm(m, tabs, wm, v_avail, p_elec_max_w, tabled):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def past_zero_torque(m, wm, v_avail):
+    """Whether motor speed wm is at or past the lowest speed where the drive envelope reaches
+    zero: the speed limit, and for the PMSM readings the no-load speed, where the back-EMF
+    equals the phase amplitude v_avail (written without a division)."""
+    return wm >= m.wmax or (m.kind != KIND_MAP and m.emf * wm >= v_avail)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def regen_torque_max_nm(m, tabs, wm, p_elec_chg_max_w, tabled):
     """Magnitude of the braking torque the motor can generate at speed wm [N.m, >= 0].
 

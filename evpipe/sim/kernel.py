@@ -7,10 +7,12 @@ buffer `S`, variable x of lane l at `S[L.x + l]` (the `LANE_VARS` layout, offset
 W): one array with constant offsets is what lets LLVM prove the lanes independent. Constants the
 step would divide by are stored as reciprocals. What cannot vectorise runs in short scalar
 loops, only when needed: moving a design to its next OCV table segment, advancing a settled
-design in closed form (fast path) and recording traces.
+design in closed form (fast path), sub-stepping a step that nears the drive envelope's zero
+speed (`_substeps`) and recording traces.
 
-Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand, the motor
-envelope at the present speed, the torque and force split, the speed update, then the electrical
+Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand, the drive
+envelope at the step's end speed (linearised along its secant, `envelope_at_end_nm`), the torque
+and force split, the speed update, then the electrical
 side at the step's mean speed, so that every energy flow is accounted for exactly
 (`step_flows_w`). A step at standstill with nothing demanded changes
 nothing; when every design of a group is in such a step on a zero reference, the group jumps to
@@ -39,7 +41,11 @@ from evpipe.components.controller import (
     regen_fade,
 )
 from evpipe.components.inverter import battery_power_w
-from evpipe.components.motor import MotorConsts, electrical_power_w
+from evpipe.components.motor import (
+    MotorConsts,
+    electrical_power_w,
+    past_zero_torque,
+)
 from evpipe.components.transmission import GearConsts, shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
 from evpipe.sim.layout import OUTPUTS, TRACES, O, P, T, layout
@@ -51,12 +57,16 @@ from evpipe.sim.step import (
     add_flows,
     battery_efficiency,
     drive_nm,
+    envelope_at_end_nm,
+    envelope_secant,
+    fall_unseen,
     flows_to_outputs,
     gear_of,
     loads_of,
     motor_of,
     moving_mass_of,
     pack_of,
+    reach_mps,
     regen_nm,
     speed_at_mps,
     split_torque_nm,
@@ -75,6 +85,7 @@ STEADY_STEPS = 20  # ... for this many steps in a row (a limit cycle at an envel
 STEADY_ERR = 1e-7  # m/s: a tracking error this small leaves the PID integrator frozen
 SKIP_SOC = 0.002  # largest SoC change advanced in one closed-form step
 NEVER = 1 << 62  # steady_from that disables the closed-form advance
+SUBSTEPS = 16  # sub-steps of a step that nears the drive envelope's zero speed (a power of 2)
 
 
 W = 16  # designs per group
@@ -88,10 +99,11 @@ LANE_VARS = (
        "inv_eta_inv", "mod_max", "b_visc", "kp", "ki", "kd", "brake_max", "inv_fade", "ns",
        "aux", "a_trac")
     + ("v", "soc", "integ", "e_prev", "calm", "live", "code", "step", "seg_lo", "seg_hi",
-       "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc")
+       "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc", "v_prev",
+       "t_env_prev", "secant_dt", "secant_dv")
     + FLOWS + ("max_err", "sse", "n_err", "p_peak", "v_max_reached")
-    + ("v10_at", "v10_v0", "v10_v1", "t100_at", "t100_v0", "t100_v1")
-    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did")
+    + ("v10_at", "v10_v0", "v10_v1", "v10_h", "t100_at", "t100_v0", "t100_v1", "t100_h")
+    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did", "cliff")
 )
 #: Offset of each lane variable in S (lane l of variable x at S[L.x + l]).
 L = layout("L", LANE_VARS, stride=W, module=__name__)
@@ -128,7 +140,7 @@ def _lane_ocv(S, l, soc):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-             chunks, tabs, tabled):
+             chunks, tabs, tabled, frac):
     """One step of every live lane (the vectorised loop); count live, inert and off lanes.
 
     A lane is at its own step KL: ahead of k only once it advanced in closed form, which it may
@@ -140,9 +152,11 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
 
     `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
     settled on the tail is deferred: not committed, left for the caller to advance in closed
-    form one lane at a time. Computed in every lane, the closed form would cost a third of
-    every step. `tabled`, also a constant, keeps the table lookups (efficiency map, battery
-    efficiency against C-rate) in the copies that need them only.
+    form one lane at a time (computed in every lane, the closed form would cost a third of
+    every step); so is a lane whose step nears the drive envelope's zero speed, for the
+    caller's sub-steps. `frac`: the share of a step this call advances (1, or a sub-step's).
+    `tabled`, also a constant, keeps the table lookups (efficiency map, battery efficiency
+    against C-rate) in the copies that need them only.
     """
     n_live = n_inert = n_off = 0
     for l in range(lo, hi):
@@ -159,8 +173,12 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         drag_nm = S[L.b_visc + l] * wm
         err = err_ref - v
         f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
-        t_drive = min(drive_nm(m, pc, tabs, eta_inv, S[L.mod_max + l], wm, voc, aux, tabled),
-                      traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+        t_env = min(drive_nm(m, pc, tabs, eta_inv, S[L.mod_max + l], wm, voc, aux, tabled),
+                    traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+        d_t, d_v = envelope_secant(t_env, S[L.t_env_prev + l], v, S[L.v_prev + l],
+                                   S[L.secant_dt + l], S[L.secant_dv + l])
+        h1, inv_h1 = dt * frac, inv_dt / frac  # a step, or a sub-step of `_substeps`
+        t_drive = envelope_at_end_nm(gc, t_env, d_t, d_v, drag_nm, f_res, h1, S[L.inv_m_eff + l])
         if full_demand:
             t_em = t_drive
             f_fb = 0.0
@@ -168,7 +186,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         else:
             brake_max = S[L.brake_max + l]
             a_cmd = demand_mps2(S[L.kp + l], S[L.ki + l], S[L.kd + l], brake_max, err, integ,
-                                e_prev, inv_dt)
+                                e_prev, inv_h1)
             f_dem = S[L.m_eff + l] * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + drag_nm
             t_regen = regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux, tabled) \
@@ -177,21 +195,21 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             saturated = (drive_saturated(t_req, t_drive, err)
                          or braking_saturated(a_cmd, brake_max, err))
             f_fb = min(f_dem - wheel_force_n(gc, t_em - drag_nm), 0.0)
-            integ = integrated(integ, err, dt, saturated)
+            integ = integrated(integ, err, h1, saturated)
             frozen = saturated or abs(err) <= STEADY_ERR
         f_motor = wheel_force_n(gc, t_em - drag_nm)
-        v_new = speed_after_mps(v, dt, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
+        v_new = speed_after_mps(v, h1, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
         wm_mid = gc.k_g * (0.5 * (v + v_new))
         p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
         p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux
         eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
         current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
-        settled = frozen and -STEADY_DOWN_MPS2 * dt <= v_new - v <= STEADY_UP_MPS2 * dt
+        settled = frozen and -STEADY_DOWN_MPS2 * h1 <= v_new - v <= STEADY_UP_MPS2 * h1
         calm = S[L.calm + l] + 1.0 if settled else 0.0
         steps = 1.0
         inv_cap = pc.inv_capacity_as
         settled_tail = tail and calm >= STEADY_STEPS
-        if chunks and settled_tail and math.isfinite(current):
+        if chunks and settled_tail and frac == 1.0 and math.isfinite(current):
             rate = abs(current) * dt * inv_cap  # SoC change per step
             chunk = n - kl
             if rate > 0.0:
@@ -201,22 +219,27 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
                 steps = chunk
                 voc = _lane_ocv(S, l, soc_mid)
                 current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
-        h = steps * dt
+        h = steps * h1
         # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
-        # store is unconditional, a select of the new or the kept value.
-        defer = live and settled_tail and not chunks  # left to the caller's closed-form pass
+        # store is unconditional, a select of the new or the kept value. Deferred lanes are
+        # left to the caller: settled ones for the closed-form advance, those nearing the
+        # drive envelope's zero speed for sub-steps.
+        cliff = (live and not chunks and fall_unseen(gc, d_t, d_v, h1, S[L.inv_m_eff + l])
+                 and past_zero_torque(m, gc.k_g * reach_mps(v, v_new),
+                                      S[L.mod_max + l] * voc * 0.5))
+        defer = live and (settled_tail or cliff) and not chunks
         ok = live and math.isfinite(current) and not defer
         soc_new = soc_after(soc, current, h, inv_cap) if ok else soc
         v_end = v_new if ok else v
         # The flows of a step that is not committed count 0 times; its current may be NaN.
         flows = step_flows_w(voc, current if ok else 0.0, p_term, aux, p_motor, t_em, drag_nm,
-                             f_motor, wm_mid, v, v_new, inv_dt, S[L.m_eff + l], S[L.roll_n + l],
+                             f_motor, wm_mid, v, v_new, inv_h1, S[L.m_eff + l], S[L.roll_n + l],
                              S[L.grade_n + l], f_res)
         add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
         S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
         S[L.max_err + l] = max(max_err, abs(err)) if ok else max_err
-        n_steps = steps if ok else 0.0
+        n_steps = steps * frac if ok else 0.0  # in steps of dt
         S[L.sse + l] += err * err * n_steps
         S[L.n_err + l] += n_steps
         if full_demand:  # the step-crossing records of V10 and t_0-100 (see OUTPUTS)
@@ -226,17 +249,25 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             S[L.v10_at + l] = t0 if at10 else v10_at
             S[L.v10_v0 + l] = v if at10 else v10_v0
             S[L.v10_v1 + l] = v_new if at10 else v10_v1
+            S[L.v10_h + l] = h if at10 else S[L.v10_h + l]
             t100_at, t100_v0, t100_v1 = S[L.t100_at + l], S[L.t100_v0 + l], S[L.t100_v1 + l]
             at100 = ok and t100_at < 0.0 and v < KMH_100 <= v_new
             S[L.t100_at + l] = t0 if at100 else t100_at
             S[L.t100_v0 + l] = v if at100 else t100_v0
             S[L.t100_v1 + l] = v_new if at100 else t100_v1
+            S[L.t100_h + l] = h if at100 else S[L.t100_h + l]
         S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l], \
             S[L.tr_wm + l] = v, current, p_term, t_em, wm
         S[L.v + l], S[L.soc + l] = v_end, soc_new
         integ0, calm0, voc0, v_max, code0 = S[L.integ + l], S[L.calm + l], S[L.voc + l], \
             S[L.v_max_reached + l], S[L.code + l]
         S[L.integ + l] = integ if ok else integ0
+        v_prev0, t_env_prev0 = S[L.v_prev + l], S[L.t_env_prev + l]
+        secant_dt0, secant_dv0 = S[L.secant_dt + l], S[L.secant_dv + l]
+        S[L.v_prev + l] = v if ok else v_prev0
+        S[L.t_env_prev + l] = t_env if ok else t_env_prev0
+        S[L.secant_dt + l] = d_t if ok else secant_dt0
+        S[L.secant_dv + l] = d_v if ok else secant_dv0
         S[L.e_prev + l] = err if ok else e_prev
         S[L.calm + l] = calm if ok else calm0
         S[L.voc + l] = voc if live else voc0
@@ -245,9 +276,10 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         fail = float(state_failure(v_end, soc_new, pc.soc_min))
         code = fail if ok else (FAIL_POWER if live and not defer else code0)
         S[L.code + l] = code
-        done = not (ok or defer) or code != 0 or kl + steps >= n
+        done = not (ok or defer) or code != 0 or kl + n_steps >= n
         S[L.live + l] = 0.0 if done else 1.0
         S[L.did + l] = 1.0 if ok else 0.0
+        S[L.cliff + l] = 1.0 if cliff else 0.0
         n_live += not done
         n_off += defer or (ok and not S[L.seg_lo + l] <= soc_new < S[L.seg_hi + l])
         n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
@@ -259,7 +291,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
 @njit(cache=True, error_model="numpy")
 def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
                    tabs, tabled):
-    """`_advance` of lanes 0..nl-1, vectorised; settled lanes are deferred (not committed).
+    """`_advance` of lanes 0..nl-1, vectorised; settled lanes and lanes nearing the envelope's
+    zero speed are deferred (not committed).
 
     One vector loop per demand mode and table use: each drops the others' code (the PID and
     regen under full demand, the V10 and t_0-100 records otherwise, table lookups without them).
@@ -267,29 +300,53 @@ def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, ste
     if tabled:
         if full_demand:
             return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                            False, tabs, True)
+                            False, tabs, True, 1.0)
         return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                        False, tabs, True)
+                        False, tabs, True, 1.0)
     if full_demand:
         return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                        False, tabs, False)
+                        False, tabs, False, 1.0)
     return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, False,
-                    tabs, False)
+                    tabs, False, 1.0)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                     tabs):
-    """`_advance` of lane l alone, with the closed-form advance of a settled state.
+def _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, tabs,
+                 frac):
+    """`_advance` of lane l alone over frac of a step, with the closed-form advance of a settled
+    state (frac 1).
 
     Scalar code: the tables are looked up behind run-time tests (a batch without them reads
     factors of exactly 1), so one copy per demand mode serves every batch.
     """
     if full_demand:
         return _advance(S, l, l + 1, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from,
-                        n, True, tabs, True)
+                        n, True, tabs, True, frac)
     return _advance(S, l, l + 1, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                    True, tabs, True)
+                    True, tabs, True, frac)
+
+
+@njit(cache=True, error_model="numpy")
+def _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n, tabs, soc_pts,
+              ocv_pts, ocv_k):
+    """Lane l's step in SUBSTEPS equal sub-steps: a step on the drive envelope that nears its
+    zero speed resolves the fall there as a step of dt / SUBSTEPS would (the trace keeps the
+    step's start)."""
+    frac = 1.0 / SUBSTEPS
+    tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
+          S[L.tr_wm + l])
+    for q in range(SUBSTEPS):
+        if S[L.live + l] == 0.0:
+            break
+        if not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
+            _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
+        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt, steady_from, n,
+                     tabs, frac)
+        if q == 0:
+            tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
+                  S[L.tr_wm + l])
+    S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l], \
+        S[L.tr_wm + l] = tr
 
 
 @njit(cache=True, error_model="numpy")
@@ -341,6 +398,7 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
     S[L.v + l], S[L.soc + l], S[L.v_max_reached + l], S[L.live + l] = (
         v0, p[P.battery_soc_init], v0, 1.0)
     S[L.v10_at + l], S[L.t100_at + l] = -1.0, -1.0
+    S[L.v_prev + l], S[L.t_env_prev + l] = math.nan, math.nan  # no envelope slope yet
     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
     S[L.voc + l] = _lane_ocv(S, l, S[L.soc + l])
 
@@ -359,10 +417,10 @@ def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o, tabs):
     o[O.v10_mps], o[O.t_100kmh_s] = math.nan, math.nan
     if S[L.v10_at + l] >= 0.0:
         t0, v_a, v_b = S[L.v10_at + l], S[L.v10_v0 + l], S[L.v10_v1 + l]
-        o[O.v10_mps] = speed_at_mps(V10_S, t0, dt, v_a, v_b)
+        o[O.v10_mps] = speed_at_mps(V10_S, t0, S[L.v10_h + l], v_a, v_b)
     if S[L.t100_at + l] >= 0.0:
         t0, v_a, v_b = S[L.t100_at + l], S[L.t100_v0 + l], S[L.t100_v1 + l]
-        o[O.t_100kmh_s] = time_at_s(KMH_100, t0, dt, v_a, v_b)
+        o[O.t_100kmh_s] = time_at_s(KMH_100, t0, S[L.t100_h + l], v_a, v_b)
     m_eff = S[L.m_eff + l]
     o[O.ke_start_j], o[O.ke_end_j] = kinetic_energy_j(m_eff, v0), kinetic_energy_j(m_eff, v)
     if full_demand:
@@ -403,9 +461,12 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
                                                 dt, 1.0 / dt, steady_from, n, tabs, tabled)
         if n_off:
             for l in range(nl):
-                if S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled on the tail
-                    _advance_settled(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
-                                     steady_from, n, tabs)
+                if S[L.live + l] > 0.0 and S[L.cliff + l] > 0.0:  # deferred: nearing zero torque
+                    _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n,
+                              tabs, soc_pts, ocv_pts, ocv_k)
+                elif S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled on the tail
+                    _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
+                                 steady_from, n, tabs, 1.0)
                 if S[L.live + l] > 0.0 and not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
                     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
             n_live = 0
@@ -439,6 +500,7 @@ def _skip_idle(S, nl, k, k_next, dt, full_demand):
             for q in range(k, k_next):  # V10 of a car that has no torque at standstill
                 if q * dt < V10_S <= q * dt + dt:
                     S[L.v10_at + l], S[L.v10_v0 + l], S[L.v10_v1 + l] = q * dt, 0.0, 0.0
+                    S[L.v10_h + l] = dt
     return k_next
 
 

@@ -192,6 +192,54 @@ def envelope_span_rad_s(p):
     return min(p[P.motor_speed_max_rad_s], ENVELOPE_SPEED_MAX_MPS * k_g)
 
 
+#: Speed change [m/s] below which a step keeps the drive envelope's secant of the step before.
+SECANT_DV_MPS = 1e-6
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def envelope_secant(t_drive, t_drive_prev, v, v_prev, d_t_prev, d_v_prev):
+    """Secant (dT, dv) of the drive envelope along the car speed through this and the previous
+    step's envelope, where it falls (dT = 0 where it rises); the previous secant while the speed
+    stands still (at an equilibrium it would be round-off). Kept as a pair: a step divides by
+    it once (`envelope_at_end_nm`)."""
+    dv = v - v_prev
+    d_t = t_drive - t_drive_prev
+    moved = abs(dv) > SECANT_DV_MPS and math.isfinite(d_t)  # not on a lane's first step (NaN)
+    falls = d_t * dv < 0.0
+    return ((d_t if falls else 0.0) if moved else d_t_prev), (dv if moved else d_v_prev)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def envelope_at_end_nm(gc, t_drive, d_t, d_v, drag_nm, f_res, h, inv_m_eff):
+    """Drive envelope at the end of a step of length h taken on it [N.m] (linearised backward
+    Euler along the envelope's secant d_t / d_v, `envelope_secant`).
+
+    On the envelope m v' = F(T(v)) - F_res; with T(v + x) = T(v) + x d_t / d_v the step's speed
+    change is x = h F0 / m / (1 - c d_t / d_v), c = h k / m, and the torque at its end
+    T + d_t (h F0 / m) / (d_v - c d_t). Where the envelope falls steeply (at the voltage limit of
+    a large Emf x Rg the torque drops to zero within about 1 rad/s), a car held there stays on
+    its balance of forces instead of jumping over the fall and coasting back; where the envelope
+    is flat (d_t = 0) this is the explicit step.
+    """
+    k = gc.kge if t_drive >= drag_nm else gc.kg_per_eta
+    dv_explicit = h * inv_m_eff * (k * (t_drive - drag_nm) - f_res)
+    return t_drive + d_t * dv_explicit / (d_v - h * inv_m_eff * k * d_t) if d_t != 0.0 \
+        else t_drive
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def fall_unseen(gc, d_t, d_v, h, inv_m_eff):
+    """Whether the envelope's secant shows no steep fall (a slope that would damp a step by less
+    than half): a step from there may cross a fall the secant does not know yet."""
+    return d_t == 0.0 or d_t * d_v * h * inv_m_eff * gc.kge > -(d_v * d_v)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def reach_mps(v, v_new):
+    """Speed a step from v to v_new would reach with one more step of its length."""
+    return v_new + abs(v_new - v)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def split_torque_nm(t_req, t_drive, t_regen):
     """Motor torque for a shaft-torque demand: up to the drive envelope when driving, down to the
