@@ -2,8 +2,7 @@
 
 __version__ = "0.1.0"
 
-import importlib
-
+from evpipe._lazy import lazy_names
 from evpipe._source import configure_numba  # noqa: E402  (before any kernel is compiled)
 
 configure_numba()
@@ -15,14 +14,4 @@ _API = {"SimResult": "evpipe.sim.api", "load_config": "evpipe.config",
 
 __all__ = ["SimResult", "__version__", "load_config", "model_hash", "simulate", "validate"]
 
-
-def __getattr__(name: str):
-    if name not in _API:
-        raise AttributeError(f"module 'evpipe' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_API[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+__getattr__, __dir__ = lazy_names(globals(), _API)

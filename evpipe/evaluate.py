@@ -398,12 +398,8 @@ def _long_metrics(wide: pd.DataFrame) -> pd.DataFrame:
 def _fixed_aliases(cfg: DictConfig, variables: list[str]) -> dict[str, float]:
     """The config's value of each alias that is not a design variable (its component's default
     where the config leaves it out, as for an energy store's ns and np, which it does not use)."""
-    parts, fixed = evpipe.validate(cfg)[0].parts, {}
-    for alias, path in ALIASES.items():
-        if alias not in variables:
-            section, field = path.split(".")
-            fixed[alias] = getattr(parts[section], field)
-    return fixed
+    model = evpipe.validate(cfg)[0]
+    return {alias: model.value(path) for alias, path in ALIASES.items() if alias not in variables}
 
 
 def _plain(value):

@@ -182,7 +182,6 @@ def _check_simulated(cfg: DictConfig, points: list[dict]) -> None:
             model.refuse_unused(f"design.points[{i}].{key}", ALIASES.get(key, key))
 
 
-
 def _valid(wide: pd.DataFrame, values: np.ndarray) -> np.ndarray:
     """Rows that simulated and have every value the problem reads finite (`values`: _matrix)."""
     return np.isfinite(values).all(axis=1) & (wide["status"].to_numpy() == "ok")

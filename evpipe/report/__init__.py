@@ -6,21 +6,11 @@
 first use, so the figure helper (`evpipe.report.render`) imports only what draws.
 """
 
-import importlib
+from evpipe._lazy import lazy_names
 
 _API = {"report_dir": "evpipe.report.write", "select_and_trace": "evpipe.report.trace",
         "write_report": "evpipe.report.write"}
 
 __all__ = ["report_dir", "select_and_trace", "write_report"]
 
-
-def __getattr__(name: str):
-    if name not in _API:
-        raise AttributeError(f"module 'evpipe.report' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_API[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+__getattr__, __dir__ = lazy_names(globals(), _API)

@@ -332,19 +332,18 @@ def _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n, t
     """Lane l's step in SUBSTEPS equal sub-steps: a step on the drive envelope that nears its
     zero speed resolves the fall there as a step of dt / SUBSTEPS would (the trace keeps the
     step's start)."""
-    frac = 1.0 / SUBSTEPS
+    frac, inv_dt = 1.0 / SUBSTEPS, 1.0 / dt
+    _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, tabs,
+                 frac)  # (a deferred lane is on its OCV segment)
     tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
           S[L.tr_wm + l])
-    for q in range(SUBSTEPS):
+    for _ in range(SUBSTEPS - 1):
         if S[L.live + l] == 0.0:
             break
         if not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
             _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
-        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt, steady_from, n,
+        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
                      tabs, frac)
-        if q == 0:
-            tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
-                  S[L.tr_wm + l])
     S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l], \
         S[L.tr_wm + l] = tr
 
@@ -398,7 +397,7 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
     S[L.v + l], S[L.soc + l], S[L.v_max_reached + l], S[L.live + l] = (
         v0, p[P.battery_soc_init], v0, 1.0)
     S[L.v10_at + l], S[L.t100_at + l] = -1.0, -1.0
-    S[L.v_prev + l], S[L.t_env_prev + l] = math.nan, math.nan  # no envelope slope yet
+    S[L.v_prev + l], S[L.t_env_prev + l] = math.nan, math.nan  # no envelope secant yet
     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
     S[L.voc + l] = _lane_ocv(S, l, S[L.soc + l])
 

@@ -77,9 +77,13 @@ class Model:
                               f"motor.kind={motor}; use design=as_configured for the car as "
                               "configured, or its own parameters")
 
+    def value(self, path: str) -> float:
+        """The configured value of the parameter at `path` (`section.field`)."""
+        section, field = path.split(".")
+        return getattr(self.parts[section], field)
+
     def base_vector(self) -> np.ndarray:
-        return np.array([getattr(self.parts[k.split(".")[0]], k.split(".")[1]) for k in PARAMS],
-                        dtype=float)
+        return np.array([self.value(k) for k in PARAMS], dtype=float)
 
 
 def build_model(cfg: DictConfig) -> Model:
