@@ -8,8 +8,11 @@ results cache follows the physics too. The folder lives in the package's `__pyca
 user's cache folder where the package is read-only (a wheel installed by another user); making a
 new one removes the folders of older digests beside it, so caches do not pile up.
 
-numba compiles a kernel variant on its first use on a machine, which takes minutes; while it
-does, one line on stderr says so (`compile_notice`). `python -m evpipe.warm` compiles ahead.
+numba compiles a kernel on its first use on a machine; while it does, one line on stderr names
+the kernel and how long its compilation usually takes (`compile_notice`). The fast strategy uses
+two kernels, its quasi-static pass and the forward kernel, and each gets its own line, so the
+notice says seconds where only the quasi-static pass is missing. `python -m evpipe.warm`
+compiles ahead.
 
 The forward kernel runs designs in SIMD lanes. LLVM's tuning for recent Intel cores prefers
 256-bit vectors; on AVX-512 machines evpipe asks for 512-bit ones (8 designs per instruction,
@@ -34,10 +37,15 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent
 PHYSICS = ("sim", "components", "scenarios")
 _CACHE_NAME = re.compile(r"numba-[0-9a-f]{16}")
-#: Seconds a variant's first compilation usually takes (2-core AMD EPYC, AVX2; docs "Performance").
-COMPILE_S = {"forward": 350, "fast": 380, "pmsm_abc": 30}
-announced: set[str] = set()  # the variants this process has compiled (and said so)
-_variant = [""]  # the variant being dispatched, named in the compile notice
+#: Seconds each kernel's first compilation usually takes on a 2-core AMD EPYC with AVX2 (docs
+#: "Performance"; after the forward kernel, in the same process, fast and pmsm_abc take ~15 s).
+COMPILE_S = {"forward": 290, "fast": 60, "pmsm_abc": 35}
+#: The kernel each module's compiled functions belong to (other evpipe modules: the callees of
+#: a kernel, or helpers of the strategy being dispatched).
+KERNEL_OF = {"evpipe.sim.kernel": "forward", "evpipe.sim.fast": "fast", "evpipe.sim.abc": "pmsm_abc"}
+announced: set[str] = set()  # the strategies this process has compiled evpipe code for
+_variant = [""]  # the strategy being dispatched
+_said: set[str] = set()  # the kernels the notice has named
 
 
 @cache
@@ -119,8 +127,8 @@ def _prefer_wide_vectors() -> None:
 
 
 def compile_notice(variant: str) -> None:
-    """Name the kernel variant about to be dispatched: if numba has to compile evpipe code for
-    it (not in the on-disk cache), one line on stderr says so, once per variant and process."""
+    """Name the strategy about to be dispatched: if numba has to compile evpipe code for it (not
+    in the on-disk cache), one line on stderr names the kernel, once per kernel and process."""
     _variant[0] = variant
     _listen()
 
@@ -135,20 +143,30 @@ def usual(variant: str) -> str:
 
 @cache
 def _listen() -> None:
-    """Register, once, the listener numba calls when it compiles (after a cache miss only)."""
+    """Register, once, the listener numba calls when it compiles (after a cache miss only).
+
+    Only a compilation numba starts from Python counts: the callees compiled inside it belong to
+    the same kernel."""
     from numba.core import event
+
+    depth = [0]
 
     class Notice(event.Listener):
         def on_start(self, ev: event.Event) -> None:
-            variant = _variant[0]
+            depth[0] += 1
             func = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
             module = getattr(func, "__module__", None) or ""
-            if variant and variant not in announced and module.startswith("evpipe."):
-                announced.add(variant)
-                print(f"evpipe: compiling the simulation kernel ({variant}) for this machine, "
-                      f"once; usually {usual(variant)}", file=sys.stderr, flush=True)
+            variant = _variant[0]
+            if depth[0] > 1 or not variant or not module.startswith("evpipe."):
+                return
+            kernel = KERNEL_OF.get(module, variant)
+            announced.add(variant)
+            if kernel not in _said:
+                _said.add(kernel)
+                print(f"evpipe: compiling the simulation kernel ({kernel}) for this machine, "
+                      f"once; usually {usual(kernel)}", file=sys.stderr, flush=True)
 
         def on_end(self, ev: event.Event) -> None:
-            pass
+            depth[0] -= 1
 
     event.register("numba:compile", Notice())

@@ -79,6 +79,7 @@ def test_notice_names_the_variant_once_per_process(monkeypatch, capsys):
     from numba.core import event
 
     monkeypatch.setattr(_source, "announced", set())
+    monkeypatch.setattr(_source, "_said", set())
     dispatcher = type("D", (), {"py_func": _cache_folder})()
     _source.compile_notice("forward")
     for _ in range(3):
@@ -91,6 +92,31 @@ def test_notice_names_the_variant_once_per_process(monkeypatch, capsys):
     err = capsys.readouterr().err.splitlines()
     assert err == [f"{NOTICE} (forward) for this machine, once; usually "
                    f"{_source.usual('forward')}"]
+
+
+def test_notice_names_each_kernel_a_strategy_compiles(monkeypatch, capsys):
+    """The fast strategy's two kernels get a line each, with their own usual time; functions
+    compiled inside a kernel's compilation (its callees) add none."""
+    from numba.core import event
+
+    from evpipe.sim import fast, kernel
+
+    monkeypatch.setattr(_source, "announced", set())
+    monkeypatch.setattr(_source, "_said", set())
+    quasi_static = type("D", (), {"py_func": fast.cycle_batch.py_func})()
+    forward = type("D", (), {"py_func": kernel.simulate_batch})()
+    _source.compile_notice("fast")
+    with event.trigger_event("numba:compile", data={"dispatcher": quasi_static}):
+        with event.trigger_event("numba:compile", data={"dispatcher": forward}):
+            pass  # a callee: part of the quasi-static pass's compilation
+    with event.trigger_event("numba:compile", data={"dispatcher": forward}):
+        pass
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"{NOTICE} (fast) for this machine, once; usually {_source.usual('fast')}",
+                   f"{NOTICE} (forward) for this machine, once; usually "
+                   f"{_source.usual('forward')}"]
+    assert _source.usual("fast") == "~60 s" and _source.usual("forward") == "~5 min"
+    assert _source.announced == {"fast"}
 
 
 @pytest.mark.slow
