@@ -42,7 +42,8 @@ _CACHE_NAME = re.compile(r"numba-[0-9a-f]{16}")
 COMPILE_S = {"forward": 290, "fast": 60, "pmsm_abc": 35}
 #: The kernel each module's compiled functions belong to (other evpipe modules: the callees of
 #: a kernel, or helpers of the strategy being dispatched).
-KERNEL_OF = {"evpipe.sim.kernel": "forward", "evpipe.sim.fast": "fast", "evpipe.sim.abc": "pmsm_abc"}
+KERNEL_OF = {"evpipe.sim.kernel": "forward", "evpipe.sim.fast": "fast",
+             "evpipe.sim.abc": "pmsm_abc"}
 announced: set[str] = set()  # the strategies this process has compiled evpipe code for
 _variant = [""]  # the strategy being dispatched
 _said: set[str] = set()  # the kernels the notice has named
