@@ -9,7 +9,8 @@ import pytest
 import evpipe
 from evpipe.components.base import ConfigError
 from evpipe.sim import api, fast
-from evpipe.sim.layout import P
+from evpipe.sim.kernel import H
+from evpipe.sim.layout import ENERGY_TERMS, P
 from evpipe.sim.params import param_matrix
 from tests.conftest import compose_cfg
 
@@ -51,7 +52,7 @@ def both(box):
             evpipe.simulate(compose_cfg("sim.path=fast"), box))
 
 
-def _nedc_codes(designs):
+def _nedc_codes(designs, with_start=False):
     model, scens = api.validate(compose_cfg())
     nedc = next(s for s in scens if s.name == "nedc")
     soc_pts, ocv_pts = model.ocv_table
@@ -60,9 +61,10 @@ def _nedc_codes(designs):
     k_g = params[:, P.transmission_gear_ratio] / params[:, P.transmission_wheel_radius_m]
     m_eff = mass + params[:, P.motor_inertia_kg_m2] * k_g ** 2
     assert np.all(m_eff <= 1.2 * mass)  # one node pair spans every moving mass
-    _, codes = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s, 0.0, 0.0,
-                                soc_pts, ocv_pts, mass, 1.2 * mass, model.tables, model.tabled)
-    return codes
+    _, codes, start = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s,
+                                       0.0, 0.0, soc_pts, ocv_pts, mass, 1.2 * mass, model.tables,
+                                       model.tabled)
+    return (codes, start) if with_start else codes
 
 
 def test_fast_agrees_with_forward_over_the_table1_box(both):
@@ -91,11 +93,49 @@ def test_designs_that_cannot_follow_are_detected():
         {"ns": 2, "np": 1, "emf": 1.0, "rg": 6.0},     # a 300 W battery
         {"ns": 80, "np": 5, "emf": 0.1, "rg": 6.0},    # phase-current torque limit of 90 N.m
     ])
-    assert _nedc_codes(designs).tolist() == [0] + [fast.NEEDS_FORWARD] * 3
+    codes, start = _nedc_codes(designs, with_start=True)
+    assert codes.tolist() == [0] + [fast.NEEDS_FORWARD] * 3
+    # The last two bind in the first seconds: simulated forward from the start. The wmax-capped
+    # car follows NEDC until its speed nears the cap, in the second ECE part.
+    assert start[2:, H.step].tolist() == [0.0, 0.0] and start[1, H.step] * 0.1 > 200.0
     forward = evpipe.simulate(compose_cfg("sim.path=forward"), designs.iloc[1:])
     quick = evpipe.simulate(compose_cfg("sim.path=fast"), designs.iloc[1:])
-    nedc = [m.metrics[m.metrics.scenario == "nedc"].value.to_numpy() for m in (forward, quick)]
-    np.testing.assert_allclose(nedc[1], nedc[0], rtol=1e-12)
+    nedc = [m.metrics[(m.metrics.scenario == "nedc")].set_index(["row", "metric"]).value
+            for m in (forward, quick)]
+    np.testing.assert_allclose(nedc[1].loc[[1, 2]], nedc[0].loc[[1, 2]], rtol=1e-12)
+    np.testing.assert_allclose(nedc[1].loc[0], nedc[0].loc[0], rtol=1e-4)  # handed over
+
+
+def test_a_design_that_binds_late_is_handed_over_there():
+    """A car a little short of 120 km/h follows NEDC up to the EUDC's last acceleration: the
+    pass hands it to the forward kernel shortly before, in the state the forward simulation has
+    there, and the result agrees with the forward one and balances its energy."""
+    design = pd.DataFrame([{"ns": 67, "np": 3, "emf": 0.817, "rg": 5.924}])
+    model, scens = api.validate(compose_cfg())
+    nedc = next(s for s in scens if s.name == "nedc")
+    params = param_matrix(model, design)
+    mass = params[0, P.vehicle_mass_kg]
+    _, codes, start = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s,
+                                       0.0, 0.0, *model.ocv_table, mass, 1.2 * mass,
+                                       model.tables, model.tabled)
+    step = int(start[0, H.step])
+    assert codes[0] == fast.NEEDS_FORWARD and 1000.0 < step * nedc.dt_s < 1110.0
+    forward = evpipe.simulate(compose_cfg("sim.path=forward", "sim.trace_dt_s=0.1"), design,
+                              traces=["nedc"])
+    trace = forward.traces.set_index("time_s")
+    at = trace.index.get_indexer([step * nedc.dt_s], method="nearest")[0]
+    assert start[0, H.v] == pytest.approx(trace.speed_kmh.iloc[at] / 3.6, abs=1e-6)
+    # a trace row has the speed at its step's start and the SoC at its end
+    assert start[0, H.soc] == pytest.approx(trace.soc.iloc[at - 1], abs=2e-5)  # the pass's blocks
+    quick = evpipe.simulate(compose_cfg("sim.path=fast"), design)
+    joined = forward.metrics.merge(quick.metrics, on=["row", "scenario", "metric"])
+    for (scenario, metric), (atol, rtol) in TOLERANCE.items():
+        row = joined[(joined.scenario == scenario) & (joined.metric == metric)]
+        np.testing.assert_allclose(row.value_y, row.value_x, atol=atol, rtol=rtol,
+                                   err_msg=f"{scenario}.{metric}")
+    e = quick.energy[quick.energy.scenario == "nedc"]
+    booked = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
+    np.testing.assert_allclose(booked, e.e_chemical_j, rtol=1e-9)
 
 
 def test_fast_batch_equals_single():

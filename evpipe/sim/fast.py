@@ -9,10 +9,18 @@ torque, check against precomputed envelope bounds, regen limit, electrical power
 once per block of steps at the block's OCV. Standstill steps without demand are dropped (unless
 an auxiliary load draws power there).
 
-A design whose demand reaches its drive envelope anywhere cannot follow the trajectory: it is
-flagged and simulated by the forward kernel. Performance tests (full demand, or a constant
-reference the car must first reach) run on the forward kernel, whose settled tail is advanced in
-closed form (`steady_from`). With traces requested, a scenario runs forward.
+A design whose demand reaches its drive envelope cannot follow the trajectory from there on: the
+pass hands it over to the forward kernel at the start of an earlier block of steps (at least
+HANDOVER_STEPS before the first step that binds), with its state there: the trajectory's speed,
+PID integral and error, the pass's SoC, energy flows and peak power, the trajectory's tracking
+statistics so far. Until it binds a design's speed is the trajectory's, so the forward kernel
+carries on as if it had simulated those steps itself. In a 100 x 100 study of the paper's
+problem, most designs that bind do so first in the EUDC's last acceleration (10th to 90th
+percentile 1,037-1,107 s into NEDC's 1,180 s), so the forward kernel takes about their last
+100 s.
+Performance tests (full demand, or a constant reference the car must first reach) run on the
+forward kernel, whose settled tail is advanced in closed form (`steady_from`). With traces
+requested, a scenario runs forward.
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ from evpipe.components.motor import electrical_power_w
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
 from evpipe.sim import kernel as K
+from evpipe.sim.kernel import H
 from evpipe.sim.layout import OUTPUTS, O, P
 from evpipe.sim.step import (
     FAIL_DEPLETED,
@@ -66,8 +75,10 @@ from evpipe.sim.step import (
 )
 
 PATHS = ("fast", "forward")
-#: Code of a design the quasi-static pass cannot evaluate (its drive envelope binds): run forward.
+#: Code of a design the quasi-static pass cannot finish (its drive envelope binds): the forward
+#: kernel takes it on from its hand-over state.
 NEEDS_FORWARD = -1
+HANDOVER_STEPS = 10  # a design is handed over at least this many active steps before it binds
 BLOCK = 64  # active steps per SoC/OCV update
 # Node trajectories sit at m_eff = M (1 + NODE_STEP g): a design interpolates between the two
 # around it, so its result does not depend on the rest of the batch.
@@ -82,6 +93,9 @@ TRAJECTORY_PARAMS = (P.vehicle_mass_kg, P.vehicle_frontal_area_m2, P.vehicle_dra
                      P.controller_kd, P.controller_brake_decel_max_mps2)
 # Node statistics of a trajectory, interpolated per design like the speeds.
 (S_MAXERR, S_SSE, S_NERR, S_VMAX, S_VEND) = range(5)
+# A node trajectory's state at the start of each step: PID integral and error, and the tracking
+# statistics of the steps before (largest error, sum of squared errors, top speed so far).
+(N_INTEG, N_EPREV, N_MAXERR, N_SSE, N_VMAX) = range(5)
 
 
 @njit(cache=True, error_model="numpy")
@@ -120,10 +134,11 @@ def envelope_bounds(p, kind, grade, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, dri
 
 
 @njit(cache=True, error_model="numpy")
-def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
+def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats, state):
     """The forward kernel's speed for a design with moving mass m_eff whose envelopes never bind.
 
-    Fills speed[0..n], accel_cmd[0..n-1] (the PID's acceleration demand) and `stats`.
+    Fills speed[0..n], accel_cmd[0..n-1] (the PID's acceleration demand), `stats` and
+    state[:, 0..n-1] (N_INTEG ... at each step's start).
     """
     f_static, _, _, aero_k = loads_of(p, grade)
     kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
@@ -135,6 +150,8 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats):
     v_max = v0
     for k in range(n):
         speed[k] = v
+        state[N_INTEG, k], state[N_EPREV, k], state[N_MAXERR, k] = integ, e_prev, max_err
+        state[N_SSE, k], state[N_VMAX, k] = sse, v_max
         err = ref[k] - v
         a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
         integ = integrated(integ, err, dt, braking_saturated(a_cmd, brake_max, err))
@@ -165,48 +182,14 @@ def _active_steps(speed_a, speed_b, accel_a, accel_b, every):
 
 
 @njit(cache=True, error_model="numpy")
-def _demand_frontier(speed_a, speed_b, accel_a, accel_b):
-    """Points (speed, acceleration demand) below both nodes that no other such point dominates.
-
-    A design's demand torque rises with both, and its envelope falls with speed, so a design
-    whose envelope fails at one of these points surely cannot follow (checked before the pass).
-    """
-    v = np.minimum(speed_a[:-1], speed_b[:-1])
-    a = np.minimum(accel_a, accel_b)
-    order = np.argsort(-v)
-    keep = []
-    a_best = 0.0
-    for k in order:
-        if a[k] > a_best:
-            keep.append(k)
-            a_best = a[k]
-    idx = np.array(keep, dtype=np.int64)
-    return v[idx], a[idx]
-
-
-@njit(cache=True, error_model="numpy")
-def _surely_saturates(p, kind, grade, soc_pts, ocv_pts, ocv_k, front_v, front_a, tabs):
-    """True when the drive envelope, even at the pass's highest OCV, misses a frontier point."""
-    gc, m_eff = gear_of(p), moving_mass_of(p)
-    soc = min(p[P.battery_soc_init] + SOC_BAND, 1.0)
-    voc = _pack_ocv(p, soc, soc_pts, ocv_pts, ocv_k)
-    for q in range(front_v.shape[0]):
-        wm = gc.k_g * front_v[q]
-        t_req = shaft_torque_nm(gc, m_eff * front_a[q]) + viscous_of(p, kind) * wm
-        t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
-                    traction_limit_nm(p, kind, front_v[q], grade))
-        if t_req > t_max:
-            return True
-    return False
-
-
-@njit(cache=True, error_model="numpy")
 def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_a, stats_b, out,
-               tabs, tabled):
+               tabs, tabled, act, state_a, state_b, start):
     """Quasi-static pass of one design along the interpolated trajectory; fill `out`, return code.
 
     `nodes` rows: speed at step start, its node difference, speed at step end, its difference,
-    acceleration demand, its difference (active steps only); w: the design's interpolation weight.
+    acceleration demand, its difference (active steps only, the steps `act`); w: the design's
+    interpolation weight. A design that binds gets NEEDS_FORWARD and, in `start`, its hand-over
+    state (`kernel.START`) at the start of a block of steps before it binds (`_hand_over`).
     """
     gc, m, pack, m_eff = gear_of(p), motor_of(p, kind), pack_of(p), moving_mass_of(p)
     k_g = gc.k_g
@@ -224,7 +207,14 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     acc = np.zeros(len(FLOWS))
     p_peak = 0.0
     n_act = nodes.shape[1]
+    # The state at the start of this block and of the one before: where a design is handed over.
+    snap_soc, snap_peak = np.full(2, p[P.battery_soc_init]), np.zeros(2)
+    snap_at, snap_acc = np.zeros(2, np.int64), np.zeros((2, len(FLOWS)))
     for b0 in range(0, n_act, BLOCK):
+        snap_soc[0], snap_peak[0], snap_at[0] = snap_soc[1], snap_peak[1], snap_at[1]
+        snap_acc[0] = snap_acc[1]
+        snap_soc[1], snap_peak[1], snap_at[1] = soc, p_peak, b0
+        snap_acc[1] = acc
         j = ocv_segment(soc, soc_pts, j)
         voc = open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k, j)
         if not soc_lo <= soc <= soc_hi:
@@ -246,6 +236,9 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
                 t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
                             traction_nm(gc, m_eff, a_trac, f_res, drag_nm))
                 if t_req > t_max * (1.0 - DRIVE_MARGIN):
+                    i = 1 if q - b0 >= HANDOVER_STEPS else 0
+                    _hand_over(p, v0, nodes, w, act, state_a, state_b, snap_at[i], snap_soc[i],
+                               snap_peak[i], snap_acc[i], start)
                     return NEEDS_FORWARD
             elif t_req < 0.0:
                 fade = regen_fade(v, fade_k)
@@ -281,12 +274,31 @@ def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_
     return 0
 
 
+@njit(cache=True, error_model="numpy")
+def _hand_over(p, v0, nodes, w, act, state_a, state_b, q, soc, p_peak, acc, start):
+    """The START row of a design handed over at active step q (where the pass had soc, p_peak
+    and the flows acc): step 0 is the forward kernel's own start."""
+    start[:] = 0.0
+    start[H.soc], start[H.v], start[H.v_max_reached] = soc, v0, v0
+    if q == 0:
+        return
+    k = act[q]
+    st = state_a[:, k] + w * (state_b[:, k] - state_a[:, k])
+    start[H.step], start[H.v] = k, nodes[0, q] + w * nodes[1, q]
+    start[H.integ], start[H.e_prev] = st[N_INTEG], st[N_EPREV]
+    start[H.p_peak], start[H.max_err], start[H.sse] = p_peak, st[N_MAXERR], st[N_SSE]
+    start[H.n_err], start[H.v_max_reached] = k, st[N_VMAX]
+    for i in range(len(FLOWS)):
+        start[H.e_chemical_j + i] = acc[i]  # FLOWS order
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, tabs, tabled):
     """Quasi-static pass of designs with m_eff in [m_a, m_b] over a tracked trace.
 
-    Every row must share the TRAJECTORY_PARAMS of row 0. Returns (outputs, codes); codes
-    NEEDS_FORWARD mark the designs to simulate forward.
+    Every row must share the TRAJECTORY_PARAMS of row 0. Returns (outputs, codes, start);
+    codes NEEDS_FORWARD mark the designs the forward kernel takes on, from their `start` rows
+    (`kernel.START`).
     """
     n, n_steps = params.shape[0], ref.shape[0] - 1
     u = 1.0 / moving_masses(params)
@@ -294,9 +306,10 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, ta
     speed = np.empty((2, n_steps + 1))
     accel = np.empty((2, n_steps))
     stats = np.empty((2, 5))
+    state = np.empty((2, 5, n_steps))
     for node, m_node in enumerate((m_a, m_b)):
         pid_trajectory(params[0], ref, dt, grade, v0, m_node, speed[node], accel[node],
-                       stats[node])
+                       stats[node], state[node])
     act = _active_steps(speed[0], speed[1], accel[0], accel[1],
                         params[:, P.vehicle_aux_power_w].max() > 0.0)
     nodes = np.empty((6, act.shape[0]))
@@ -308,17 +321,14 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, ta
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
     out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
+    start = np.zeros((n, len(K.START)))
     du = u_hi - u_lo
-    front_v, front_a = _demand_frontier(speed[0], speed[1], accel[0], accel[1])
     for i in prange(n):
-        if _surely_saturates(params[i], kind, grade, soc_pts, ocv_pts, ocv_k, front_v, front_a,
-                             tabs):
-            codes[i] = NEEDS_FORWARD
-            continue
         w = (u[i] - u_lo) / du
         codes[i] = _cycle_one(params[i], kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w,
-                              stats[0], stats[1], out[i], tabs, tabled)
-    return out, codes
+                              stats[0], stats[1], out[i], tabs, tabled, act, state[0], state[1],
+                              start[i])
+    return out, codes, start
 
 
 def steady_from(ref: np.ndarray) -> int:
@@ -327,10 +337,12 @@ def steady_from(ref: np.ndarray) -> int:
     return int(changes[-1]) + 1 if changes.size else 0
 
 
-def _forward(params, kind, scen, soc_pts, ocv_pts, tabs, tabled):
+def _forward(params, kind, scen, soc_pts, ocv_pts, tabs, tabled, start=None):
+    """The forward kernel's (outputs, codes), each design from its `start` row if given."""
     out, codes, _ = K.simulate_batch(
         params, kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad, scen.speed_init_mps,
-        scen.full_demand, soc_pts, ocv_pts, 0, 1, tabs, tabled, steady_from(scen.speed_ref_mps))
+        scen.full_demand, soc_pts, ocv_pts, 0, 1, tabs, tabled, steady_from(scen.speed_ref_mps),
+        start)
     return out, codes
 
 
@@ -348,14 +360,15 @@ def simulate_scenario(params, kind, scen, soc_pts, ocv_pts, tabs,
     node = np.floor((m_ratio - 1.0) / NODE_STEP)
     out = np.empty((len(params), len(OUTPUTS)))
     codes = np.empty(len(params), dtype=np.int64)
+    start = np.empty((len(params), len(K.START)))
     for g in np.unique(node):
         rows = np.flatnonzero(node == g)
         m_a, m_b = (params[0, P.vehicle_mass_kg] * (1.0 + NODE_STEP * x) for x in (g, g + 1))
-        out[rows], codes[rows] = cycle_batch(
+        out[rows], codes[rows], start[rows] = cycle_batch(
             params[rows], kind, scen.speed_ref_mps, scen.dt_s, scen.grade_rad,
             scen.speed_init_mps, soc_pts, ocv_pts, m_a, m_b, tabs, bool(tabled))
     redo = np.flatnonzero(codes == NEEDS_FORWARD)
     if redo.size:
         out[redo], codes[redo] = _forward(params[redo], kind, scen, soc_pts, ocv_pts, tabs,
-                                          tabled)
+                                          tabled, start[redo])
     return out, codes

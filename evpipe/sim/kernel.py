@@ -17,6 +17,11 @@ side at the step's mean speed, so that every energy flow is accounted for exactl
 (`step_flows_w`). A step at standstill with nothing demanded changes
 nothing; when every design of a group is in such a step on a zero reference, the group jumps to
 the next non-zero reference sample (exact: the skipped steps would add zeros).
+
+A design may also be taken on at a later step from a given state (a `START` row: the fast path
+hands over a design there, `fast.py`). Such designs run sorted by that step, in groups whose
+steps lie close together (`group_bounds`); a group begins at its earliest, and each of its
+designs sleeps (is not live) until its own step comes.
 """
 
 import math
@@ -108,6 +113,12 @@ LANE_VARS = (
 #: Offset of each lane variable in S (lane l of variable x at S[L.x + l]).
 L = layout("L", LANE_VARS, stride=W, module=__name__)
 FLOWS_AT = int(L[FLOWS[0]])  # where the flows start
+#: A design's state at a later step, from which the forward kernel takes it on (the fast path
+#: hands over a design there): the step, then the lane variables of these names.
+START = ("step", "v", "integ", "e_prev", "soc", "p_peak", "max_err", "sse", "n_err",
+         "v_max_reached") + FLOWS
+H = layout("H", START, module=__name__)
+START_AT = tuple(int(L[name]) for name in START)  # their offsets in S
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -403,6 +414,29 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
 
 
 @njit(cache=True, error_model="numpy")
+def _start(S, l, row, soc_pts, ocv_pts, ocv_k):
+    """Put lane l (loaded) in the state of a START row; it sleeps until its step (`_wake`)."""
+    for i in range(len(START_AT)):
+        S[START_AT[i] + l] = row[i]
+    S[L.live + l] = 0.0
+    _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
+    S[L.voc + l] = _lane_ocv(S, l, S[L.soc + l])
+
+
+@njit(cache=True, error_model="numpy")
+def _wake(S, nl, start, k):
+    """Wake the lanes whose START step is k; the next step at which one wakes (NEVER: none)."""
+    nxt = NEVER
+    for l in range(nl):
+        at = int(start[l, H.step])
+        if at == k:
+            S[L.live + l] = 1.0
+        elif at > k:
+            nxt = min(nxt, at)
+    return nxt
+
+
+@njit(cache=True, error_model="numpy")
 def _unload(S, l, p, kind, ref, dt, grade, v0, full_demand, o, tabs):
     """Lane l's results in the OUTPUTS layout."""
     v = S[L.v + l]
@@ -442,8 +476,12 @@ def _record(S, nl, trace, row, ref_k):
 
 @njit(cache=True, error_model="numpy")
 def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts, ocv_k, out,
-           trace, stride, steady_from, tabs, tabled):
-    """Simulate the designs of params (at most W rows) over ref; fill out and trace; codes."""
+           trace, stride, steady_from, tabs, tabled, start):
+    """Simulate the designs of params (at most W rows) over ref; fill out and trace; codes.
+
+    With `start` rows (START layout, one per design), each design takes up from its row's state
+    at its row's step; the group begins at the earliest.
+    """
     nl = params.shape[0]
     S = np.zeros(len(LANE_VARS) * W)
     for l in range(nl):
@@ -453,8 +491,14 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
     if want_trace:
         steady_from = NEVER  # traces are recorded step by step
     ref_tail = ref[min(steady_from, n)]
-    k = 0
+    k, wake = 0, NEVER
+    if start.shape[0] > 0:
+        for l in range(nl):
+            _start(S, l, start[l], soc_pts, ocv_pts, ocv_k)
+        k = wake = int(start[:, H.step].min())
     while k < n:
+        if k == wake:
+            wake = _wake(S, nl, start, k)
         ref_k = ref[k]
         n_live, n_inert, n_off = _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail,
                                                 dt, 1.0 / dt, steady_from, n, tabs, tabled)
@@ -473,11 +517,14 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
                 n_live += S[L.live + l] > 0.0
         if want_trace and k % stride == 0:
             _record(S, nl, trace, k // stride, ref_k)
-        if n_live == 0:
-            break
+        if n_live == 0:  # every lane is done, or sleeps until `wake`
+            if wake >= n:
+                break
+            k = wake
+            continue
         k += 1
         if ref_k == 0.0 and n_inert == nl and not want_trace and nxt[k - 1] > k:
-            k = _skip_idle(S, nl, k, nxt[k - 1], dt, full_demand)
+            k = _skip_idle(S, nl, k, min(nxt[k - 1], wake), dt, full_demand)
     codes = np.zeros(nl, dtype=np.int64)
     for l in range(nl):
         _unload(S, l, params[l], kind, ref, dt, grade, v0, full_demand, out[l], tabs)
@@ -514,32 +561,63 @@ def next_nonzero(ref: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _simulate_groups(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
-                     n_trace, stride, steady_from, tabs, tabled):
+                     n_trace, stride, steady_from, tabs, tabled, bounds, start):
     n = params.shape[0]
     out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
     traces = np.full((n if n_trace > 0 else 0, n_trace, len(TRACES)), np.nan)
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
-    for g in prange((n + W - 1) // W):
-        lo, hi = g * W, min(g * W + W, n)
+    for g in prange(bounds.shape[0] - 1):
+        lo, hi = bounds[g], bounds[g + 1]
         tr = traces[lo:hi] if n_trace > 0 else traces
+        st = start[lo:hi] if start.shape[0] > 0 else start
         codes[lo:hi] = _group(params[lo:hi], kind, ref, nxt, dt, grade, v0, full_demand,
                               soc_pts, ocv_pts, ocv_k, out[lo:hi], tr, stride, steady_from, tabs,
-                              tabled)
+                              tabled, st)
     return out, codes, traces
 
 
+#: The START steps of a group's designs lie within this many steps of its first: a design
+#: sleeps until its step, but the group's vector loop computes its lane all along.
+START_SPREAD = 100
+
+
+def group_bounds(n: int, steps: np.ndarray | None = None) -> np.ndarray:
+    """First row of each group, then n: W rows each, or for designs taken up at `steps`
+    (sorted), at most W rows whose steps lie within START_SPREAD of the group's first."""
+    if steps is None or n == 0:
+        return np.append(np.arange(0, n, W), n).astype(np.int64)
+    bounds = [0]
+    for i in range(1, n):
+        if i - bounds[-1] == W or steps[i] - steps[bounds[-1]] > START_SPREAD:
+            bounds.append(i)
+    return np.array([*bounds, n], dtype=np.int64)
+
+
 def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
-                   stride, tabs, tabled, steady_from=NEVER):
+                   stride, tabs, tabled, steady_from=NEVER, start=None):
     """Simulate every row of `params` over `ref` (sampled every dt), W designs at a time.
 
     `tabs`, `tabled`: the batch tables and whether they are looked up (`Model.tables`,
     `Model.tabled`). `steady_from`: first step from which a settled state may be advanced in
     closed form (the fast path); the default keeps the reference forward simulation step by
-    step.
+    step. `start`: a START row per design, the state from which it is taken on at the row's
+    step (the fast path's hand-over; the designs run sorted by step, `group_bounds`); None
+    starts every design at step 0.
 
     Returns (outputs[N, len(OUTPUTS)], codes[N], traces[N or 0, n_trace, len(TRACES)]).
     """
-    return _simulate_groups(np.ascontiguousarray(params, dtype=np.float64), kind, ref,
-                            next_nonzero(ref).astype(np.int64), dt, grade, v0, full_demand,
-                            soc_pts, ocv_pts, n_trace, stride, steady_from, tabs, bool(tabled))
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    order = None if start is None else np.argsort(start[:, H.step], kind="stable")
+    if order is None:
+        start, bounds = np.empty((0, len(START))), group_bounds(len(params))
+    else:
+        params, start = params[order], np.ascontiguousarray(start[order], dtype=np.float64)
+        bounds = group_bounds(len(params), start[:, H.step])
+    out, codes, traces = _simulate_groups(params, kind, ref, next_nonzero(ref).astype(np.int64),
+                                          dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
+                                          stride, steady_from, tabs, bool(tabled), bounds, start)
+    if order is None:
+        return out, codes, traces
+    back = np.argsort(order)
+    return out[back], codes[back], traces[back] if len(traces) else traces
