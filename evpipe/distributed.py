@@ -29,27 +29,29 @@ import evpipe
 from evpipe.backends import chunks, combine, simulate_status
 from evpipe.errors import ConfigError
 from evpipe.settings import setting
+from evpipe.sim.api import Simulation
 
 log = logging.getLogger(__name__)
 
-_worker_configs: dict[str, tuple[DictConfig, str]] = {}  # per worker: token -> (cfg, model_hash)
+#: per worker: token -> (its Simulation, model_hash)
+_worker_configs: dict[str, tuple[Simulation, str]] = {}
 
 
 def simulate_chunk(token: str, config: dict, designs: pd.DataFrame):
     """Worker task: simulate `designs` under the config container; return the worker's model
-    hash, the per-design status frame and the long metrics (row positional in the chunk)."""
+    hash, the per-design status frame and the metric table (`SimResult.table`)."""
     entry = _worker_configs.get(token)
     if entry is None:  # one OmegaConf build per config and worker, not per task
         cfg = OmegaConf.create(config)
-        entry = (cfg, evpipe.model_hash(cfg))
+        entry = (Simulation.of(cfg), evpipe.model_hash(cfg))
         _worker_configs.clear()
         _worker_configs[token] = entry
-    cfg, model_hash = entry
-    return model_hash, *simulate_status(cfg, designs)
+    sim, model_hash = entry
+    return model_hash, *simulate_status(sim, designs)
 
 
 class DaskBackend:
-    """Callable backend (designs -> status frame, long metrics) running on a Dask cluster."""
+    """Callable backend (designs -> status frame, metric table) running on a Dask cluster."""
 
     def __init__(self, cfg: DictConfig):
         if importlib.util.find_spec("distributed") is None:
@@ -71,9 +73,8 @@ class DaskBackend:
         client = self._connect()
         threads = max(sum(client.nthreads().values()), 1)
         size = min(self.chunk_size, max(math.ceil(len(designs) / threads), 1))
-        starts, parts = chunks(designs, size)
         futures = [client.submit(simulate_chunk, self.token, self.config, part, pure=False)
-                   for part in parts]
+                   for part in chunks(designs, size)]
         results = client.gather(futures)
         for model_hash, _, _ in results:
             if model_hash != self.model_hash:
@@ -82,7 +83,7 @@ class DaskBackend:
                     f"{model_hash}, driver {self.model_hash}); install the driver's evpipe "
                     "version on every worker"
                 )
-        return combine(starts, ((status, long) for _, status, long in results))
+        return combine((status, table) for _, status, table in results)
 
     def _connect(self):
         """The client, connecting (or starting the LocalCluster) on first use."""

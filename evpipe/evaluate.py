@@ -286,9 +286,7 @@ class Evaluator:
         if not miss.any():
             return None
         status, metrics = self.backend(unique[miss].reset_index(drop=True))
-        simulated = pd.concat(
-            [status.reset_index(drop=True), wide_metrics(metrics, int(miss.sum()))], axis=1
-        )
+        simulated = pd.concat([status.reset_index(drop=True), metrics], axis=1)
         return simulated.set_index(np.flatnonzero(miss))
 
     def _combine(self, hits: pd.Series, simulated: pd.DataFrame | None) -> pd.DataFrame:

@@ -9,6 +9,7 @@ from omegaconf import OmegaConf
 
 import evpipe
 from evpipe.components.base import ConfigError
+from evpipe.evaluate import wide_metrics
 
 POINTS = [{"ns": 80, "np": 5, "emf": 1.0, "rg": 6.0}, {"ns": 80, "np": 4, "emf": 0.251, "rg": 6.1}]
 
@@ -52,6 +53,24 @@ def test_results_are_keyed_by_label_column(cfg):
     assert len(metric_cols) == res.metrics.groupby(["scenario", "metric"]).ngroups
     assert metric_cols[0].startswith("nedc.")  # cycles first, in the kernel's order
     assert wide["battery_mass_kg"].tolist() == pytest.approx([198.4, 158.72])
+
+
+def test_the_metric_table_is_the_long_metrics_pivoted(cfg):
+    """`table()` (what the evaluator stores) holds the long metrics' values, a failed design's
+    NaN included, in sorted `<scenario>.<metric>` columns, and `wide()` the same values."""
+    soc = float(cfg.battery.soc_init)
+    failing = {"ns": 20, "np": 1, "emf": 1.0, "rg": 6.0, "battery.soc_init": 0.05}  # depleted
+    designs = pd.DataFrame([{**p, "battery.soc_init": soc} for p in POINTS] + [failing])
+    res = evpipe.simulate(cfg, designs)
+    assert res.designs["status"].tolist() == ["ok", "ok", "failed"]
+    table = res.table()
+    pd.testing.assert_frame_equal(table, wide_metrics(res.metrics, 3))
+    assert list(table.columns) == sorted(table.columns) and table.iloc[2].isna().all()
+    wide = res.wide().reset_index(drop=True)
+    pd.testing.assert_frame_equal(wide[table.columns], table)
+    again = evpipe.Simulation.of(cfg)(designs)  # validated once, the same result
+    pd.testing.assert_frame_equal(again.table(), table)
+    pd.testing.assert_frame_equal(again.metrics, res.metrics)
 
 
 def test_labels_argument_default_labels_and_errors(cfg):

@@ -13,7 +13,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import evpipe
 from evpipe import app, errors
 from evpipe.backends import BACKENDS
 from evpipe.contract import MODES
@@ -21,6 +20,7 @@ from evpipe.db import Store
 from evpipe.decision.rules import KINDS
 from evpipe.optimize.algorithms import ALGORITHMS
 from evpipe.registry import Registry
+from evpipe.sim.api import Simulation
 from tests.conftest import ROOT, compose_cfg, small_study
 
 EXPERIMENTS = {"simulate": "paper_default", "optimize": "nedc_pareto",
@@ -93,7 +93,7 @@ def test_every_mode_stores_how_its_run_ended_and_says_so(tmp_path, monkeypatch, 
     def stop(*args, **kwargs):
         raise raised("stopped in the first simulation")
 
-    monkeypatch.setattr(evpipe, "simulate", stop)
+    monkeypatch.setattr(Simulation, "__call__", stop)  # evpipe.simulate and the evaluator's
     cfg = _cfg(tmp_path, mode)
     with caplog.at_level(logging.WARNING, logger="evpipe.runinfo"), pytest.raises(raised):
         app.run(cfg)

@@ -18,7 +18,6 @@ from pymoo.core.population import Population
 from pymoo.indicators.hv import HV
 from pymoo.problems import get_problem
 
-import evpipe
 import evpipe.optimize.study as study_module
 from evpipe.db import Store
 from evpipe.evaluate import Batch, Evaluator, unique_rows
@@ -34,6 +33,7 @@ from evpipe.optimize.study import (
 from evpipe.problem import INVALID_CV, Objective, Problem, Variable
 from evpipe.progress import quiet
 from evpipe.runinfo import run_record
+from evpipe.sim.api import Simulation
 from tests.conftest import CONF, compose_cfg, docs_page
 
 SMALL = ("optimizer.pop_size=12", "optimizer.n_gen=5")
@@ -51,16 +51,17 @@ def _cfg(tmp_path, *overrides, db="study.duckdb"):
 
 @pytest.fixture
 def simulated(monkeypatch):
-    """Counts the designs passed to evpipe.simulate."""
+    """Counts the designs simulated (`evpipe.simulate` and the evaluator's backend both call a
+    `Simulation`)."""
     counter = {"rows": 0, "calls": 0}
-    real = evpipe.simulate
+    real = Simulation.__call__
 
-    def counting(cfg, designs, traces=False):
+    def counting(sim, designs, traces=False, labels=None):
         counter["rows"] += len(designs)
         counter["calls"] += 1
-        return real(cfg, designs, traces=traces)
+        return real(sim, designs, traces, labels)
 
-    monkeypatch.setattr(evpipe, "simulate", counting)
+    monkeypatch.setattr(Simulation, "__call__", counting)
     return counter
 
 
@@ -173,16 +174,16 @@ def test_cache_index_matches_other_varied_parameters(tmp_path, simulated):
 def test_study_holds_no_lock_while_simulating(tmp_path, monkeypatch):
     cfg = _cfg(tmp_path, *SMALL)
     env = dict(os.environ, PYTHONPATH=str(HERE))
-    real, writers = evpipe.simulate, []
+    real, writers = Simulation.__call__, []
 
-    def simulate_while_another_process_writes(cfg_, designs, traces=False):
+    def simulate_while_another_process_writes(sim, designs, traces=False, labels=None):
         if len(writers) < 2:  # would wait for the lock (and time out) if the study held it
             writers.append(subprocess.run(
                 [sys.executable, str(HERE / "db_writer.py"), cfg.db.url, "other", "1", "3"],
                 capture_output=True, text=True, env=env, timeout=60))
-        return real(cfg_, designs, traces=traces)
+        return real(sim, designs, traces, labels)
 
-    monkeypatch.setattr(evpipe, "simulate", simulate_while_another_process_writes)
+    monkeypatch.setattr(Simulation, "__call__", simulate_while_another_process_writes)
     store = Store(cfg.db.url)
     run_id = main(cfg, store)
     assert [w.returncode for w in writers] == [0, 0], [w.stderr[-500:] for w in writers]
@@ -516,10 +517,10 @@ def test_error_marks_the_run_failed(tmp_path, monkeypatch):
     cfg = _cfg(tmp_path, *SMALL)
     store = Store(cfg.db.url)
 
-    def broken(cfg, designs, traces=False):
+    def broken(sim, designs, traces=False, labels=None):
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(evpipe, "simulate", broken)
+    monkeypatch.setattr(Simulation, "__call__", broken)
     with pytest.raises(RuntimeError, match="solver exploded"):
         main(cfg, store)
     assert store.run(store.latest_run())["status"] == "failed"

@@ -12,7 +12,6 @@ import pandas as pd
 from omegaconf import DictConfig, open_dict
 
 import evpipe
-from evpipe.evaluate import wide_metrics
 from evpipe.paper.facts import PaperFacts, band
 from evpipe.problem import Problem
 
@@ -38,8 +37,7 @@ def simulate_wide(cfg: DictConfig, X: pd.DataFrame) -> pd.DataFrame:
     """`X` with its status and its metrics as `<scenario>.<metric>` columns (one batch; failed
     designs NaN)."""
     res = evpipe.simulate(cfg, X)
-    return pd.concat([X.reset_index(drop=True), res.designs[["status"]],
-                      wide_metrics(res.metrics, len(X))], axis=1)
+    return pd.concat([X.reset_index(drop=True), res.designs[["status"]], res.table()], axis=1)
 
 
 def scan(cfg: DictConfig, design: dict, path: str, grid: np.ndarray,

@@ -7,6 +7,7 @@ import json
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -33,26 +34,65 @@ _DT_META = {"low": 1e-4, "high": 1.0, "unit": "s", "integer": False}
 _TRACE_META = {"low": 1e-4, "high": 60.0, "unit": "s", "integer": False}
 
 
-@dataclass
 class SimResult:
-    """Per-design table, long metrics table and optional long traces table.
+    """The per-design table, and the metrics, energy accounts and optional traces of every
+    scenario; the long tables are built on first use (an optimiser's evaluator reads `table`).
 
-    Every table has the design's `row` (its position in the designs given) and `label`.
+    Every long table has the design's `row` (its position in the designs given) and `label`.
     """
 
-    designs: pd.DataFrame  # label, the design columns, battery_mass_kg, status, failure_reason
-    metrics: pd.DataFrame  # row, label, scenario, metric, value
-    traces: pd.DataFrame | None  # row, label, scenario, time_s, speed_kmh, ... (traces=...)
-    energy: pd.DataFrame  # per design and scenario: every energy account of the kernel [J]
+    def __init__(self, designs: pd.DataFrame, values: dict[tuple[str, str], np.ndarray],
+                 outputs: list[tuple[str, np.ndarray]], traces: pd.DataFrame | None):
+        """`traces`: the long traces without labels (`row` positional), or None."""
+        #: label, the design columns, battery_mass_kg, status, failure_reason
+        self.designs = designs
+        #: row, label, scenario, time_s, speed_kmh, ... (traces=...), else None
+        self.traces = None if traces is None else self._keyed(traces)
+        self._values = values  # (scenario, metric) -> one value per design (NaN: failed)
+        self._outputs = outputs  # (scenario, kernel outputs in the OUTPUTS layout)
+
+    @cached_property
+    def metrics(self) -> pd.DataFrame:
+        """Long metrics: row, label, scenario, metric, value (scenario by scenario)."""
+        n, keys = len(self.designs), list(self._values)
+        frame = pd.DataFrame({
+            "row": np.tile(np.arange(n), len(keys)),
+            "scenario": np.repeat(np.array([s for s, _ in keys], dtype=object), n),
+            "metric": np.repeat(np.array([m for _, m in keys], dtype=object), n),
+            "value": np.concatenate([self._values[k] for k in keys]) if keys else [],
+        })
+        return self._keyed(frame)
+
+    @cached_property
+    def energy(self) -> pd.DataFrame:
+        """Per design and scenario: every energy account of the kernel [J]."""
+        frames = []
+        for name, out in self._outputs:
+            frame = pd.DataFrame(out, columns=OUTPUTS)
+            frame.insert(0, "scenario", name)
+            frame.insert(0, "row", np.arange(len(out)))
+            frames.append(frame)
+        return self._keyed(pd.concat(frames, ignore_index=True))
+
+    def table(self) -> pd.DataFrame:
+        """The metrics as one `<scenario>.<metric>` column each, sorted by name, one row per
+        design in order (what the evaluator stores)."""
+        columns = {f"{s}.{m}": v for (s, m), v in self._values.items()}
+        return pd.DataFrame({k: columns[k] for k in sorted(columns)},
+                            index=pd.RangeIndex(len(self.designs)))
 
     def wide(self) -> pd.DataFrame:
         """One row per design, indexed by label: the designs table, then one
         `<scenario>.<metric>` column per metric (the output contract's wide names)."""
-        keys = self.metrics["scenario"] + "." + self.metrics["metric"]
-        values = self.metrics.assign(key=keys).pivot(index="row", columns="key", values="value")
-        values = values.reindex(columns=pd.unique(keys))
-        values.columns.name = None
+        values = pd.DataFrame({f"{s}.{m}": v for (s, m), v in self._values.items()},
+                              index=self.designs.index)
         return self.designs.join(values).set_index("label")
+
+    def _keyed(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """`label` inserted next to `row`."""
+        labels = self.designs["label"].to_numpy(dtype=object)
+        frame.insert(1, "label", labels[frame["row"].to_numpy()])
+        return frame
 
     @staticmethod
     def labels_of(designs: pd.DataFrame, labels: Sequence[str] | None = None) -> list[str]:
@@ -108,8 +148,34 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
     a batch containing it give identical numbers (on the fast path to within its documented
     tolerance of the forward one, docs "Performance"). `.wide()` gives one row per label.
     """
-    model, scens = validate(cfg)
-    path = sim_path(cfg)
+    return Simulation.of(cfg)(designs, traces, labels)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A config validated once, simulating batch after batch (`simulate` validates it on every
+    call; an evaluator's backend keeps one of these)."""
+
+    model: Model
+    scenarios: list[scenario_spec.Scenario]
+    path: str
+    trace_dt_s: float
+
+    @classmethod
+    def of(cls, cfg: DictConfig) -> Simulation:
+        """The validated simulation of a config (`validate`)."""
+        model, scens = validate(cfg)
+        return cls(model, scens, sim_path(cfg), float(cfg.sim.trace_dt_s))
+
+    def __call__(self, designs: pd.DataFrame, traces: bool | list[str] = False,
+                 labels: Sequence[str] | None = None) -> SimResult:
+        """`simulate` of the designs."""
+        return _simulate(self, designs, traces, labels)
+
+
+def _simulate(sim: Simulation, designs: pd.DataFrame, traces: bool | list[str],
+              labels: Sequence[str] | None) -> SimResult:
+    model, scens, path = sim.model, sim.scenarios, sim.path
     designs = designs.reset_index(drop=True)
     names = SimResult.labels_of(designs, labels)
     designs = designs.drop(columns="label", errors="ignore")
@@ -117,10 +183,10 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
     soc_pts, ocv_pts = model.ocv_table
     codes = np.zeros(len(designs), dtype=np.int64)
     reasons = np.full(len(designs), None, dtype=object)
-    metric_frames, trace_frames, energy_frames = [], [], []
+    values, outputs, trace_frames = {}, [], []
     for scen in scens:
         want_trace = traces is True or (isinstance(traces, list | tuple) and scen.name in traces)
-        stride = max(int(round(cfg.sim.trace_dt_s / scen.dt_s)), 1)
+        stride = max(int(round(sim.trace_dt_s / scen.dt_s)), 1)
         n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
         name = strategy_for(model.motor_kind, path, want_trace)
         compile_notice(name)
@@ -130,8 +196,8 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
             hit = (scen_codes == code) & (codes == 0)
             reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
             codes[hit] = code
-        metric_frames.append(_metrics(scen, out, params))
-        energy_frames.append(_energy(scen, out))
+        values.update(((scen.name, m), v) for m, v in _metrics(scen, out, params).items())
+        outputs.append((scen.name, out))
         if want_trace:
             trace_frames.append(_traces(scen, tr, stride))
     table = designs.copy()
@@ -140,24 +206,16 @@ def simulate(cfg: DictConfig, designs: pd.DataFrame, traces: bool | list[str] = 
                                 * params[:, P.cell_mass_kg])
     table["status"] = np.where(codes == 0, "ok", "failed")
     table["failure_reason"] = reasons
-    metrics = pd.concat(metric_frames, ignore_index=True)
-    failed = table.index[codes > 0]
-    metrics.loc[metrics["row"].isin(failed), "value"] = np.nan
-
-    def keyed(frame: pd.DataFrame) -> pd.DataFrame:  # `label` next to `row`
-        frame.insert(1, "label", np.asarray(names, dtype=object)[frame["row"].to_numpy()])
-        return frame
-
-    return SimResult(
-        designs=table,
-        metrics=keyed(metrics),
-        traces=keyed(pd.concat(trace_frames, ignore_index=True)) if trace_frames else None,
-        energy=keyed(pd.concat(energy_frames, ignore_index=True)),
-    )
+    for v in values.values():
+        v[codes > 0] = np.nan
+    return SimResult(table, values, outputs,
+                     pd.concat(trace_frames, ignore_index=True) if trace_frames else None)
 
 
-def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) -> pd.DataFrame:
-    """Kernel outputs -> the output contract's metrics for one scenario (km/h, kW at the edge)."""
+def _metrics(scen: scenario_spec.Scenario, out: np.ndarray,
+             params: np.ndarray) -> dict[str, np.ndarray]:
+    """Kernel outputs -> the output contract's metrics of one scenario, by name (km/h, kW at the
+    edge)."""
     o = {name: out[:, i] for i, name in enumerate(OUTPUTS)}
     dist_km = o["distance_m"] / 1000.0
     with np.errstate(divide="ignore", invalid="ignore"):  # failed designs: no steps, no km
@@ -177,17 +235,7 @@ def _metrics(scen: scenario_spec.Scenario, out: np.ndarray, params: np.ndarray) 
         "vmax_kmh": o["v_terminal_mps"] * 3.6,
         "t_0_100_s": o["t_100kmh_s"],
     }
-    n, names = out.shape[0], list(scen.metrics)
-    return pd.DataFrame({"row": np.tile(np.arange(n), len(names)), "scenario": scen.name,
-                         "metric": np.repeat(names, n),
-                         "value": np.concatenate([values[m] for m in names])})
-
-
-def _energy(scen: scenario_spec.Scenario, out: np.ndarray) -> pd.DataFrame:
-    frame = pd.DataFrame(out, columns=OUTPUTS)
-    frame.insert(0, "scenario", scen.name)
-    frame.insert(0, "row", np.arange(len(out)))
-    return frame
+    return {m: np.array(values[m], dtype=float) for m in scen.metrics}
 
 
 def _traces(scen: scenario_spec.Scenario, tr: np.ndarray, stride: int) -> pd.DataFrame:
