@@ -6,8 +6,10 @@ the design only through its moving mass m_eff. Two node trajectories, at the bat
 largest 1 / m_eff, carry every design by linear interpolation in 1 / m_eff (off by ~1e-9 m/s over
 NEDC). With the speed known, every step of a design is a recurrence-free quasi-static pass: demand
 torque, check against precomputed envelope bounds, regen limit, electrical powers; the SoC moves
-once per block of steps at the block's OCV. Standstill steps without demand are dropped (unless
-an auxiliary load draws power there).
+once per block of steps at the block's OCV. As in the forward kernel, designs run in groups of
+W in lock-step, their variables in one flat buffer, so that the loops over a group's designs
+vectorise; only the rare exact envelope evaluations run one design at a time. Standstill steps
+without demand are dropped (unless an auxiliary load draws power there).
 
 A design whose demand reaches its drive envelope cannot follow the trajectory from there on: the
 pass hands it over to the forward kernel at the start of an earlier block of steps (at least
@@ -41,7 +43,6 @@ from evpipe.components.controller import (
     braking_saturated,
     demand_mps2,
     integrated,
-    inv_fade_speed,
     regen_fade,
 )
 from evpipe.components.inverter import battery_power_w
@@ -49,8 +50,8 @@ from evpipe.components.motor import electrical_power_w
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
 from evpipe.sim import kernel as K
-from evpipe.sim.kernel import H
-from evpipe.sim.layout import OUTPUTS, O, P
+from evpipe.sim.kernel import H, W
+from evpipe.sim.layout import OUTPUTS, O, P, layout
 from evpipe.sim.step import (
     FAIL_DEPLETED,
     FAIL_POWER,
@@ -61,17 +62,12 @@ from evpipe.sim.step import (
     drive_limit_nm,
     envelope_span_rad_s,
     flows_to_outputs,
-    gear_of,
     loads_of,
-    motor_of,
-    moving_mass_of,
     moving_masses,
-    pack_of,
     regen_limit_nm,
     step_flows_w,
     traction_limit_nm,
     traction_nm,
-    viscous_of,
 )
 
 PATHS = ("fast", "forward")
@@ -85,6 +81,10 @@ BLOCK = 64  # active steps per SoC/OCV update
 NODE_STEP = 0.01
 DRIVE_MARGIN = 1e-3  # a demand within this fraction of the drive envelope goes forward
 NG = 24  # motor-speed cells of the envelope bounds
+# The lane loops run over the live lanes rounded up to a multiple of PAD, the float64 vector
+# width of AVX2, so that no live lane falls to the vector loop's scalar remainder (the lanes
+# past the live ones compute what they hold, unused).
+PAD = 4
 SOC_BAND = 0.05  # SoC half-width over which the envelope bounds hold
 # Parameters that shape the node trajectory besides m_eff: they must be equal across the batch.
 TRAJECTORY_PARAMS = (P.vehicle_mass_kg, P.vehicle_frontal_area_m2, P.vehicle_drag_coefficient,
@@ -181,97 +181,240 @@ def _active_steps(speed_a, speed_b, accel_a, accel_b, every):
     return np.nonzero(keep)[0]
 
 
+#: The pass's per-lane variables: the forward kernel's (same offsets, so its lane accessors and
+#: `_load` serve here), then the design's interpolation weight, the block's charge, the block's
+#: lower bounds of the drive and regen envelopes and the SoC band of the envelope tables.
+PASS_VARS = K.LANE_VARS + ("w", "charge", "drive_lb", "regen_lb", "soc_lo", "soc_hi")
+Q = layout("Q", PASS_VARS, stride=W, module=__name__)
+FLOWS_AT = int(Q[FLOWS[0]])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _demand(S, T, F, nl, nv, nodes, b0, b1):
+    """Demand torque of lanes 0..nv-1 at the block's steps b0..b1-1 (the vectorised loop over
+    lanes), into T (a row per step); F flags the live lanes (0..nl-1) whose demand exceeds the
+    block's drive bound or, braking, its regen bound. Returns how many are flagged."""
+    n_exact = 0
+    for q in range(b0, b1):
+        n0, n1, n4, n5 = nodes[0, q], nodes[1, q], nodes[4, q], nodes[5, q]
+        t_q, f_q = T[q - b0], F[q - b0]
+        for l in range(nv):
+            w = S[Q.w + l]
+            v = n0 + w * n1
+            gc = K._lane_gear(S, l)
+            wm = gc.k_g * v
+            t_req = shaft_torque_nm(gc, S[Q.m_eff + l] * (n4 + w * n5)) + S[Q.b_visc + l] * wm
+            fade = regen_fade(v, S[Q.inv_fade + l])
+            # (& and |, not `and` and `or`: no branches in the vector loop)
+            exact = (l < nl) & ((t_req > S[Q.drive_lb + l])
+                                | ((t_req < 0.0) & (-t_req > S[Q.regen_lb + l] * fade)))
+            t_q[l] = t_req
+            f_q[l] = 1.0 if exact else 0.0
+            n_exact += exact
+    return n_exact
+
+
 @njit(cache=True, error_model="numpy")
-def _cycle_one(p, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w, stats_a, stats_b, out,
-               tabs, tabled, act, state_a, state_b, start):
-    """Quasi-static pass of one design along the interpolated trajectory; fill `out`, return code.
+def _exact(S, l, p, kind, n0, n1, tabs, tables, inv_dw, t_q):
+    """The envelope check of lane l's demand t_q[l] against its motor-speed cell's bounds, then
+    the exact envelopes: True when the drive envelope binds; else the motor torque in t_q[l]."""
+    w, voc = S[Q.w + l], S[Q.voc + l]
+    v = n0 + w * n1
+    gc = K._lane_gear(S, l)
+    wm = gc.k_g * v
+    drag_nm = S[Q.b_visc + l] * wm
+    t_req = t_q[l]
+    cell = min(int(wm * inv_dw) + 1, NG)
+    if t_req > tables[0, cell]:
+        f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
+        t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
+                    traction_nm(gc, S[Q.m_eff + l], S[Q.a_trac + l], f_res, drag_nm))
+        return t_req > t_max * (1.0 - DRIVE_MARGIN)
+    if t_req < 0.0:
+        fade = regen_fade(v, S[Q.inv_fade + l])
+        if -t_req > tables[1, cell] * fade:
+            t_q[l] = max(t_req, -regen_limit_nm(p, kind, wm, voc, S[Q.soc + l], tabs) * fade)
+    return False
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _electric(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, tabled):
+    """Electrical side of lanes 0..nv-1 at the block's steps b0..b1-1, motor torque from T (the
+    vectorised loop over lanes): book their charge, flows and peak power."""
+    for q in range(b0, b1):
+        n0, n1, n2, n3 = nodes[0, q], nodes[1, q], nodes[2, q], nodes[3, q]
+        t_q = T[q - b0]
+        for l in range(nv):
+            w = S[Q.w + l]
+            v, v_new = n0 + w * n1, n2 + w * n3
+            gc, m, pc = K._lane_gear(S, l), K._lane_motor(S, l, kind), K._lane_pack(S, l)
+            t_em, voc, aux = t_q[l], S[Q.voc + l], S[Q.aux + l]
+            drag_nm = S[Q.b_visc + l] * (gc.k_g * v)
+            f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
+            f_motor = wheel_force_n(gc, t_em - drag_nm)
+            wm_mid = gc.k_g * (0.5 * (v + v_new))
+            p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
+            p_term = battery_power_w(p_motor, S[Q.eta_inv + l], S[Q.inv_eta_inv + l]) + aux
+            eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
+            current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
+            S[Q.charge + l] += current * dt
+            flows = step_flows_w(voc, current, p_term, aux, p_motor, t_em, drag_nm, f_motor,
+                                 wm_mid, v, v_new, inv_dt, S[Q.m_eff + l], S[Q.roll_n + l],
+                                 S[Q.grade_n + l], f_res)
+            add_flows(S, FLOWS_AT + l, W, flows, dt)
+            S[Q.p_peak + l] = max(S[Q.p_peak + l], p_term)
+
+
+@njit(cache=True, error_model="numpy")
+def _electric_lanes(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, tabled):
+    """`_electric`, one vector loop with the table lookups and one without."""
+    if tabled:
+        _electric(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, True)
+    else:
+        _electric(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, False)
+
+
+@njit(cache=True, error_model="numpy")
+def _block_start(S, l, p, kind, grade, soc_pts, ocv_pts, ocv_k, tables, tabs, v_range, inv_dw):
+    """Lane l at a block's start: its OCV, envelope tables (refreshed when the SoC left their
+    band) and the block's bounds, the lowest over the cells its speeds span (`v_range`: the
+    block's smallest and largest node speed and node difference; one cell wider each side, for
+    round-off)."""
+    soc = S[Q.soc + l]
+    j = ocv_segment(soc, soc_pts, int(S[Q.seg_j + l]))
+    S[Q.seg_j + l] = j
+    S[Q.voc + l] = open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k, j)
+    if not S[Q.soc_lo + l] <= soc <= S[Q.soc_hi + l]:
+        soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
+        S[Q.soc_lo + l], S[Q.soc_hi + l] = soc_lo, soc_hi
+        envelope_bounds(p, kind, grade, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, tables[0],
+                        tables[1], tabs)
+    w, k_g = S[Q.w + l], S[Q.k_g + l]
+    v_lo = v_range[0] + min(w * v_range[2], w * v_range[3])
+    v_hi = v_range[1] + max(w * v_range[2], w * v_range[3])
+    c_lo = max(int(k_g * v_lo * inv_dw), 0)
+    c_hi = min(int(k_g * v_hi * inv_dw) + 2, NG)
+    S[Q.drive_lb + l] = tables[0, c_lo:c_hi + 1].min()
+    S[Q.regen_lb + l] = tables[1, c_lo:c_hi + 1].min()
+    S[Q.charge + l] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _block_end(S, l):
+    """Lane l's SoC after its block's charge; its failure code (0: none)."""
+    charge = S[Q.charge + l]
+    if not math.isfinite(charge):
+        return FAIL_POWER
+    soc = soc_after(S[Q.soc + l], charge, 1.0, S[Q.inv_capacity_as + l])
+    S[Q.soc + l] = soc
+    if soc <= 0.0:
+        return FAIL_DEPLETED
+    if soc <= S[Q.soc_min + l]:
+        return FAIL_SOC_MIN
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def _cycle_group(params, w, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, v_range,
+                 stats_a, stats_b, out, tabs, tabled, act, state_a, state_b, start):
+    """Quasi-static pass of up to W designs in lock-step along their interpolated trajectories;
+    fill `out`, return their codes.
+
+    Per block of steps: the demands of every lane (`_demand`), the exact envelopes where a
+    demand passes the block's bounds (scalar code, rare), the electrical side (`_electric`). A
+    design that binds or fails leaves the live lanes at the block's end (`_drop`), so that the
+    vector loops run over live lanes only.
 
     `nodes` rows: speed at step start, its node difference, speed at step end, its difference,
-    acceleration demand, its difference (active steps only, the steps `act`); w: the design's
+    acceleration demand, its difference (active steps only, the steps `act`); `v_range`: per
+    block of steps, the smallest and largest of the first two (`_block_start`); w: each design's
     interpolation weight. A design that binds gets NEEDS_FORWARD and, in `start`, its hand-over
     state (`kernel.START`) at the start of a block of steps before it binds (`_hand_over`).
     """
-    gc, m, pack, m_eff = gear_of(p), motor_of(p, kind), pack_of(p), moving_mass_of(p)
-    k_g = gc.k_g
-    f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
-    fade_k = inv_fade_speed(p[P.controller_regen_min_speed_mps])
-    b_visc, aux = viscous_of(p, kind), p[P.vehicle_aux_power_w]
-    a_trac = p[P.vehicle_traction_accel_max_mps2]
-    eta_inv, inv_eta_inv, inv_dt = p[P.inverter_efficiency], 1.0 / p[P.inverter_efficiency], \
-        1.0 / dt
-    soc = p[P.battery_soc_init]
-    j = ocv_segment(soc, soc_pts, 0)
-    drive_lb, regen_lb = np.empty(NG + 1), np.empty(NG + 1)
-    inv_dw = NG / envelope_span_rad_s(p)
-    soc_lo, soc_hi = 1.0, 0.0
-    acc = np.zeros(len(FLOWS))
-    p_peak = 0.0
-    n_act = nodes.shape[1]
-    # The state at the start of this block and of the one before: where a design is handed over.
-    snap_soc, snap_peak = np.full(2, p[P.battery_soc_init]), np.zeros(2)
-    snap_at, snap_acc = np.zeros(2, np.int64), np.zeros((2, len(FLOWS)))
+    n, n_act = params.shape[0], nodes.shape[1]
+    S = np.zeros(len(PASS_VARS) * W)
+    tables = np.empty((n, 2, NG + 1))  # envelope bounds per motor-speed cell, drive and regen
+    # The state at the start of this block and of the one before, where a design is handed
+    # over: SoC, peak power, then the flows.
+    snap = np.zeros((n, 2, 2 + len(FLOWS)))
+    inv_dw = np.empty(n)
+    who = np.arange(n)  # the design in each lane
+    for l in range(W):  # lanes past the designs compute a copy of the last, unused
+        K._load(S, l, params[min(l, n - 1)], kind, grade, v0, soc_pts, ocv_pts, ocv_k)
+    for l in range(n):
+        S[Q.seg_j + l] = ocv_segment(S[Q.soc + l], soc_pts, 0)
+        S[Q.w + l], S[Q.soc_lo + l], S[Q.soc_hi + l] = w[l], 1.0, 0.0
+        inv_dw[l] = NG / envelope_span_rad_s(params[l])
+        snap[l, :, 0] = params[l, P.battery_soc_init]
+    inv_dt = 1.0 / dt
+    codes = np.zeros(n, dtype=np.int64)
+    snap_at = np.zeros(2, np.int64)
+    nl = n  # lanes 0..nl-1 are live
+    T, F = np.empty((BLOCK, W)), np.empty((BLOCK, W))  # per step: motor torque, exact flag
+    bound = np.zeros(W, dtype=np.bool_)  # lanes that bind in this block
     for b0 in range(0, n_act, BLOCK):
-        snap_soc[0], snap_peak[0], snap_at[0] = snap_soc[1], snap_peak[1], snap_at[1]
-        snap_acc[0] = snap_acc[1]
-        snap_soc[1], snap_peak[1], snap_at[1] = soc, p_peak, b0
-        snap_acc[1] = acc
-        j = ocv_segment(soc, soc_pts, j)
-        voc = open_circuit_v(soc, p[P.battery_n_series], soc_pts, ocv_pts, ocv_k, j)
-        if not soc_lo <= soc <= soc_hi:
-            soc_lo, soc_hi = max(soc - SOC_BAND, 0.0), min(soc + SOC_BAND, 1.0)
-            envelope_bounds(p, kind, grade, soc_lo, soc_hi, soc_pts, ocv_pts, ocv_k, drive_lb,
-                            regen_lb, tabs)
-        charge = 0.0
-        for q in range(b0, min(b0 + BLOCK, n_act)):
-            v = nodes[0, q] + w * nodes[1, q]
-            v_new = nodes[2, q] + w * nodes[3, q]
-            f_dem = m_eff * (nodes[4, q] + w * nodes[5, q])
-            wm = k_g * v
-            drag_nm = b_visc * wm
-            t_req = shaft_torque_nm(gc, f_dem) + drag_nm
-            t_em = t_req
-            f_res = road_load_n(v, f_static, aero_k)
-            cell = min(int(wm * inv_dw) + 1, NG)
-            if t_req > drive_lb[cell]:
-                t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
-                            traction_nm(gc, m_eff, a_trac, f_res, drag_nm))
-                if t_req > t_max * (1.0 - DRIVE_MARGIN):
-                    i = 1 if q - b0 >= HANDOVER_STEPS else 0
-                    _hand_over(p, v0, nodes, w, act, state_a, state_b, snap_at[i], snap_soc[i],
-                               snap_peak[i], snap_acc[i], start)
-                    return NEEDS_FORWARD
-            elif t_req < 0.0:
-                fade = regen_fade(v, fade_k)
-                if -t_req > regen_lb[cell] * fade:
-                    t_em = max(t_req, -regen_limit_nm(p, kind, wm, voc, soc, tabs) * fade)
-            f_motor = wheel_force_n(gc, t_em - drag_nm)
-            wm_mid = k_g * (0.5 * (v + v_new))
-            p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
-            p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux
-            eta_b, inv_eta_b = battery_efficiency(pack, tabs, p_term, tabled)
-            current = current_for_power_a(pack, p_term, voc, eta_b, inv_eta_b)
-            charge += current * dt
-            flows = step_flows_w(voc, current, p_term, aux, p_motor, t_em, drag_nm, f_motor,
-                                 wm_mid, v, v_new, inv_dt, m_eff, roll_n, grade_n, f_res)
-            add_flows(acc, 0, 1, flows, dt)
-            p_peak = max(p_peak, p_term)
-        if not math.isfinite(charge):
-            return FAIL_POWER
-        soc = soc_after(soc, charge, 1.0, pack.inv_capacity_as)
-        if soc <= 0.0:
-            return FAIL_DEPLETED
-        if soc <= pack.soc_min:
-            return FAIL_SOC_MIN
+        snap_at[0], snap_at[1] = snap_at[1], b0
+        for l in range(nl):
+            snap[l, 0] = snap[l, 1]
+            snap[l, 1, 0], snap[l, 1, 1] = S[Q.soc + l], S[Q.p_peak + l]
+            for i in range(len(FLOWS)):
+                snap[l, 1, 2 + i] = S[FLOWS_AT + i * W + l]
+            _block_start(S, l, params[who[l]], kind, grade, soc_pts, ocv_pts, ocv_k, tables[l],
+                         tabs, v_range[:, b0 // BLOCK], inv_dw[l])
+        # The block's demands, then the exact envelopes of the flagged (step, lane) in step
+        # order (a lane that binds is handed over there), then the electrical side of every
+        # step: a lane handed over books the rest of the block, unused, and is dropped after.
+        b1, nv = min(b0 + BLOCK, n_act), -(-nl // PAD) * PAD
+        bound[:] = False
+        if _demand(S, T, F, nl, nv, nodes, b0, b1):
+            for q in range(b0, b1):
+                for l in range(nl):
+                    d = who[l]
+                    if F[q - b0, l] > 0.0 and not bound[l] and _exact(
+                            S, l, params[d], kind, nodes[0, q], nodes[1, q], tabs, tables[l],
+                            inv_dw[l], T[q - b0]):
+                        k = 1 if q - b0 >= HANDOVER_STEPS else 0
+                        _hand_over(params[d], v0, nodes, w[d], act, state_a, state_b, snap_at[k],
+                                   snap[l, k, 0], snap[l, k, 1], snap[l, k, 2:], start[d])
+                        codes[d], bound[l] = NEEDS_FORWARD, True
+        _electric_lanes(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, tabled)
+        for l in range(nl - 1, -1, -1):
+            if not bound[l]:
+                codes[who[l]] = _block_end(S, l)
+            if bound[l] or codes[who[l]] != 0:
+                nl = _drop(S, l, nl, who, tables, snap, inv_dw)
+        if nl == 0:
+            break
+    for l in range(nl):
+        _results(S, l, w[who[l]], v0, stats_a, stats_b, out[who[l]])
+    return codes
+
+
+@njit(cache=True, error_model="numpy")
+def _drop(S, l, nl, who, tables, snap, inv_dw):
+    """Take lane l out of the nl live lanes (the last one moves into it): the live lanes stay
+    0..nl-2, so the vector loops run over live lanes only. Returns nl - 1."""
+    last = nl - 1
+    for x in range(len(PASS_VARS)):
+        S[x * W + l] = S[x * W + last]
+    tables[l], snap[l], inv_dw[l], who[l] = tables[last], snap[last], inv_dw[last], who[last]
+    return last
+
+
+@njit(cache=True, error_model="numpy")
+def _results(S, l, w, v0, stats_a, stats_b, out):
+    """Lane l's results in the OUTPUTS layout, its tracking statistics interpolated (weight w)."""
     stat = stats_a + w * (stats_b - stats_a)
     out[:] = 0.0
-    flows_to_outputs(acc, 0, 1, out)
+    flows_to_outputs(S, FLOWS_AT + l, W, out)
     out[O.max_abs_error_mps], out[O.sum_sq_error] = stat[S_MAXERR], stat[S_SSE]
-    out[O.n_error], out[O.soc_end], out[O.p_terminal_peak_w] = stat[S_NERR], soc, p_peak
+    out[O.n_error], out[O.soc_end] = stat[S_NERR], S[Q.soc + l]
+    out[O.p_terminal_peak_w] = S[Q.p_peak + l]
     out[O.v_max_reached_mps], out[O.v10_mps], out[O.t_100kmh_s] = stat[S_VMAX], math.nan, \
         math.nan
+    m_eff = S[Q.m_eff + l]
     out[O.ke_start_j] = kinetic_energy_j(m_eff, v0)
     out[O.ke_end_j] = kinetic_energy_j(m_eff, stat[S_VEND])
-    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -290,6 +433,20 @@ def _hand_over(p, v0, nodes, w, act, state_a, state_b, q, soc, p_peak, acc, star
     start[H.n_err], start[H.v_max_reached] = k, st[N_VMAX]
     for i in range(len(FLOWS)):
         start[H.e_chemical_j + i] = acc[i]  # FLOWS order
+
+
+@njit(cache=True, error_model="numpy")
+def _block_ranges(nodes):
+    """Per block of steps, the smallest and largest node speed and node difference (nodes rows
+    0 and 1): serial code, which the parallel caller would split into a parallel region per
+    reduction."""
+    n_blocks = (nodes.shape[1] + BLOCK - 1) // BLOCK
+    v_range = np.empty((4, n_blocks))
+    for b in range(n_blocks):
+        v_a, dv = nodes[0, b * BLOCK:(b + 1) * BLOCK], nodes[1, b * BLOCK:(b + 1) * BLOCK]
+        v_range[0, b], v_range[1, b], v_range[2, b], v_range[3, b] = \
+            v_a.min(), v_a.max(), dv.min(), dv.max()
+    return v_range
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -318,16 +475,18 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, ta
         nodes[0, q], nodes[1, q] = speed[0, k], speed[1, k] - speed[0, k]
         nodes[2, q], nodes[3, q] = speed[0, k + 1], speed[1, k + 1] - speed[0, k + 1]
         nodes[4, q], nodes[5, q] = accel[0, k], accel[1, k] - accel[0, k]
+    v_range = _block_ranges(nodes)
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
     out = np.zeros((n, len(OUTPUTS)))
     codes = np.zeros(n, dtype=np.int64)
     start = np.zeros((n, len(K.START)))
-    du = u_hi - u_lo
-    for i in prange(n):
-        w = (u[i] - u_lo) / du
-        codes[i] = _cycle_one(params[i], kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes, w,
-                              stats[0], stats[1], out[i], tabs, tabled, act, state[0], state[1],
-                              start[i])
+    w = (u - u_lo) / (u_hi - u_lo)
+    for g in prange((n + W - 1) // W):
+        lo, hi = g * W, min(g * W + W, n)
+        codes[lo:hi] = _cycle_group(params[lo:hi], w[lo:hi], kind, dt, grade, v0, soc_pts,
+                                    ocv_pts, ocv_k, nodes, v_range, stats[0], stats[1],
+                                    out[lo:hi], tabs, tabled, act, state[0], state[1],
+                                    start[lo:hi])
     return out, codes, start
 
 
