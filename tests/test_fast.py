@@ -111,19 +111,14 @@ def test_a_design_that_binds_late_is_handed_over_there():
     pass hands it to the forward kernel shortly before, in the state the forward simulation has
     there, and the result agrees with the forward one and balances its energy."""
     design = pd.DataFrame([{"ns": 67, "np": 3, "emf": 0.817, "rg": 5.924}])
-    model, scens = api.validate(compose_cfg())
-    nedc = next(s for s in scens if s.name == "nedc")
-    params = param_matrix(model, design)
-    mass = params[0, P.vehicle_mass_kg]
-    _, codes, start = fast.cycle_batch(params, model.motor_kind, nedc.speed_ref_mps, nedc.dt_s,
-                                       0.0, 0.0, *model.ocv_table, mass, 1.2 * mass,
-                                       model.tables, model.tabled)
+    codes, start = _nedc_codes(design, with_start=True)
+    dt = compose_cfg().sim.dt_s
     step = int(start[0, H.step])
-    assert codes[0] == fast.NEEDS_FORWARD and 1000.0 < step * nedc.dt_s < 1110.0
+    assert codes[0] == fast.NEEDS_FORWARD and 1000.0 < step * dt < 1110.0
     forward = evpipe.simulate(compose_cfg("sim.path=forward", "sim.trace_dt_s=0.1"), design,
                               traces=["nedc"])
     trace = forward.traces.set_index("time_s")
-    at = trace.index.get_indexer([step * nedc.dt_s], method="nearest")[0]
+    at = trace.index.get_indexer([step * dt], method="nearest")[0]
     assert start[0, H.v] == pytest.approx(trace.speed_kmh.iloc[at] / 3.6, abs=1e-6)
     # a trace row has the speed at its step's start and the SoC at its end
     assert start[0, H.soc] == pytest.approx(trace.soc.iloc[at - 1], abs=2e-5)  # the pass's blocks

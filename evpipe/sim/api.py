@@ -77,16 +77,18 @@ class SimResult:
     def table(self) -> pd.DataFrame:
         """The metrics as one `<scenario>.<metric>` column each, sorted by name, one row per
         design in order (what the evaluator stores)."""
-        columns = {f"{s}.{m}": v for (s, m), v in self._values.items()}
-        return pd.DataFrame({k: columns[k] for k in sorted(columns)},
-                            index=pd.RangeIndex(len(self.designs)))
+        columns = self._columns()
+        return pd.DataFrame({k: columns[k] for k in sorted(columns)}, index=self.designs.index)
 
     def wide(self) -> pd.DataFrame:
         """One row per design, indexed by label: the designs table, then one
         `<scenario>.<metric>` column per metric (the output contract's wide names)."""
-        values = pd.DataFrame({f"{s}.{m}": v for (s, m), v in self._values.items()},
-                              index=self.designs.index)
+        values = pd.DataFrame(self._columns(), index=self.designs.index)
         return self.designs.join(values).set_index("label")
+
+    def _columns(self) -> dict[str, np.ndarray]:
+        """Each metric's values by its `<scenario>.<metric>` name, scenario by scenario."""
+        return {f"{s}.{m}": v for (s, m), v in self._values.items()}
 
     def _keyed(self, frame: pd.DataFrame) -> pd.DataFrame:
         """`label` inserted next to `row`."""
@@ -170,46 +172,42 @@ class Simulation:
     def __call__(self, designs: pd.DataFrame, traces: bool | list[str] = False,
                  labels: Sequence[str] | None = None) -> SimResult:
         """`simulate` of the designs."""
-        return _simulate(self, designs, traces, labels)
-
-
-def _simulate(sim: Simulation, designs: pd.DataFrame, traces: bool | list[str],
-              labels: Sequence[str] | None) -> SimResult:
-    model, scens, path = sim.model, sim.scenarios, sim.path
-    designs = designs.reset_index(drop=True)
-    names = SimResult.labels_of(designs, labels)
-    designs = designs.drop(columns="label", errors="ignore")
-    params = param_matrix(model, designs)
-    soc_pts, ocv_pts = model.ocv_table
-    codes = np.zeros(len(designs), dtype=np.int64)
-    reasons = np.full(len(designs), None, dtype=object)
-    values, outputs, trace_frames = {}, [], []
-    for scen in scens:
-        want_trace = traces is True or (isinstance(traces, list | tuple) and scen.name in traces)
-        stride = max(int(round(sim.trace_dt_s / scen.dt_s)), 1)
-        n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
-        name = strategy_for(model.motor_kind, path, want_trace)
-        compile_notice(name)
-        out, scen_codes, tr = STRATEGIES[name](params, model.motor_kind, scen, soc_pts, ocv_pts,
-                                               model.tables, model.tabled, n_trace, stride)
-        for code in np.unique(scen_codes[scen_codes > 0]):
-            hit = (scen_codes == code) & (codes == 0)
-            reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
-            codes[hit] = code
-        values.update(((scen.name, m), v) for m, v in _metrics(scen, out, params).items())
-        outputs.append((scen.name, out))
-        if want_trace:
-            trace_frames.append(_traces(scen, tr, stride))
-    table = designs.copy()
-    table.insert(0, "label", names)
-    table["battery_mass_kg"] = (params[:, P.battery_n_series] * params[:, P.battery_n_parallel]
-                                * params[:, P.cell_mass_kg])
-    table["status"] = np.where(codes == 0, "ok", "failed")
-    table["failure_reason"] = reasons
-    for v in values.values():
-        v[codes > 0] = np.nan
-    return SimResult(table, values, outputs,
-                     pd.concat(trace_frames, ignore_index=True) if trace_frames else None)
+        model, scens, path = self.model, self.scenarios, self.path
+        designs = designs.reset_index(drop=True)
+        names = SimResult.labels_of(designs, labels)
+        designs = designs.drop(columns="label", errors="ignore")
+        params = param_matrix(model, designs)
+        soc_pts, ocv_pts = model.ocv_table
+        codes = np.zeros(len(designs), dtype=np.int64)
+        reasons = np.full(len(designs), None, dtype=object)
+        values, outputs, trace_frames = {}, [], []
+        for scen in scens:
+            want_trace = traces is True or (isinstance(traces, list | tuple)
+                                            and scen.name in traces)
+            stride = max(int(round(self.trace_dt_s / scen.dt_s)), 1)
+            n_trace = (len(scen.speed_ref_mps) - 2) // stride + 1 if want_trace else 0
+            name = strategy_for(model.motor_kind, path, want_trace)
+            compile_notice(name)
+            out, scen_codes, tr = STRATEGIES[name](params, model.motor_kind, scen, soc_pts, ocv_pts,
+                                                   model.tables, model.tabled, n_trace, stride)
+            for code in np.unique(scen_codes[scen_codes > 0]):
+                hit = (scen_codes == code) & (codes == 0)
+                reasons[hit] = f"{scen.name}: {FAIL_REASONS[int(code)]}"
+                codes[hit] = code
+            values.update(((scen.name, m), v) for m, v in _metrics(scen, out, params).items())
+            outputs.append((scen.name, out))
+            if want_trace:
+                trace_frames.append(_traces(scen, tr, stride))
+        table = designs.copy()
+        table.insert(0, "label", names)
+        table["battery_mass_kg"] = (params[:, P.battery_n_series] * params[:, P.battery_n_parallel]
+                                    * params[:, P.cell_mass_kg])
+        table["status"] = np.where(codes == 0, "ok", "failed")
+        table["failure_reason"] = reasons
+        for v in values.values():
+            v[codes > 0] = np.nan
+        return SimResult(table, values, outputs,
+                         pd.concat(trace_frames, ignore_index=True) if trace_frames else None)
 
 
 def _metrics(scen: scenario_spec.Scenario, out: np.ndarray,
