@@ -191,16 +191,14 @@ class Evaluator:
 
     def _insert(self, batches: list[tuple[Batch, int | None]],
                 design_ids: list[int] | None = None) -> list[int]:
-        """Store batches (each with its generation) in one transaction; their design_ids."""
-        frames, metrics, generations, offset = [], [], [], 0
-        for batch, generation in batches:
-            frames.append(self._store_frame(batch.wide, batch.cached_from))
-            long = _long_metrics(batch.wide[batch.metric_columns])
-            metrics.append(long.assign(row=long["row"] + offset))
-            generations += [generation] * len(batch.wide)
-            offset += len(batch.wide)
-        return self.store.write_designs(self.run_id, pd.concat(frames, ignore_index=True),
-                                        pd.concat(metrics, ignore_index=True),
+        """Store batches (each with its generation) in one transaction; their design_ids. The
+        batches are joined first: one designs frame and one long metrics frame for all."""
+        wide = pd.concat([b.wide for b, _ in batches], ignore_index=True)
+        cached_from = pd.concat([b.cached_from for b, _ in batches], ignore_index=True)
+        metric_columns = sorted({c for b, _ in batches for c in b.metric_columns})
+        generations = [g for b, g in batches for _ in range(len(b.wide))]
+        return self.store.write_designs(self.run_id, self._store_frame(wide, cached_from),
+                                        _long_metrics(wide[metric_columns]),
                                         generation=generations, design_ids=design_ids)
 
     def _remember(self, batch: Batch, ids: list[int]) -> pd.DataFrame:

@@ -106,6 +106,8 @@ def update_archive(archive: pd.DataFrame | None, wide: pd.DataFrame, problem: Pr
     Without any feasible design, the archive is the single least infeasible one (lowest
     constraint violation, then lowest design_id).
     """
+    if archive is not None and archive["feasible"].all():  # no infeasible design can enter
+        wide = wide[wide["feasible"].to_numpy(dtype=bool)]
     pool = wide if archive is None else pd.concat([archive, wide], ignore_index=True)
     first = unique_rows(pool[problem.names])[0]
     feasible = first[pool["feasible"].to_numpy(dtype=bool)[first]]
