@@ -2,14 +2,15 @@
 
 While a design's drive envelope never binds, the forward kernel's speed obeys
 v' = a_cmd - F_res(v) / m_eff (the PID, anti-windup and standstill hold included): it depends on
-the design only through its moving mass m_eff. Two node trajectories, at the batch's smallest and
-largest 1 / m_eff, carry every design by linear interpolation in 1 / m_eff (off by ~1e-9 m/s over
-NEDC). With the speed known, every step of a design is a recurrence-free quasi-static pass: demand
-torque, check against precomputed envelope bounds, regen limit, electrical powers; the SoC moves
-once per block of steps at the block's OCV. As in the forward kernel, designs run in groups of
-W in lock-step, their variables in one flat buffer, so that the loops over a group's designs
-vectorise; only the rare exact envelope evaluations run one design at a time. Standstill steps
-without demand are dropped (unless an auxiliary load draws power there).
+the design only through its moving mass m_eff. Node trajectories on a grid of m_eff (5 % of the
+vehicle mass apart) carry every design by linear interpolation in 1 / m_eff between the two
+around it (off by at most 3e-9 m/s over NEDC). With the speed known, every step of a design is a
+recurrence-free quasi-static pass: demand torque, check against precomputed envelope bounds,
+regen limit, electrical powers; the SoC moves once per block of steps at the block's OCV. As in
+the forward kernel, designs run in groups of W in lock-step, their variables in one flat buffer,
+so that the loops over a group's designs vectorise; only the rare exact envelope evaluations run
+one design at a time. Standstill steps without demand are dropped (unless an auxiliary load
+draws power there).
 
 A design whose demand reaches its drive envelope cannot follow the trajectory from there on: the
 pass hands it over to the forward kernel at the start of an earlier block of steps (at least
@@ -77,8 +78,9 @@ NEEDS_FORWARD = -1
 HANDOVER_STEPS = 10  # a design is handed over at least this many active steps before it binds
 BLOCK = 64  # active steps per SoC/OCV update
 # Node trajectories sit at m_eff = M (1 + NODE_STEP g): a design interpolates between the two
-# around it, so its result does not depend on the rest of the batch.
-NODE_STEP = 0.01
+# around it, so its result does not depend on the rest of the batch. On a 5 % grid a batch of
+# similar designs shares one or two node pairs: fewer trajectories and calls, fuller threads.
+NODE_STEP = 0.05
 DRIVE_MARGIN = 1e-3  # a demand within this fraction of the drive envelope goes forward
 NG = 24  # motor-speed cells of the envelope bounds
 # The lane loops run over the live lanes rounded up to a multiple of PAD, the float64 vector
