@@ -230,21 +230,29 @@ def test_non_dominated():
     assert non_dominated(f).tolist() == [True, True, True, False, False, True]
 
 
-def test_figures_are_split_between_the_processes_by_drawing_time():
-    """Every figure is drawn exactly once, and neither process gets much more than half."""
+def test_each_figure_is_drawn_once_and_what_a_failed_helper_claimed_is_drawn_here(
+        tmp_path, monkeypatch):
+    """Both processes take the jobs longest first, each job by an exclusive claim; a helper
+    that fails leaves its unfinished claims to this process."""
     from evpipe.report import figures
 
-    jobs = [("front_matrix", figures.scatter_matrix, ()), ("fronts_2d", figures.fronts_2d, ()),
-            ("parallel", figures.parallel, ()), ("convergence", figures.convergence, ())]
-    jobs += [(f"trace_{i}", figures.traces, ()) for i in range(5)]
-    here, there = render.split(jobs)
-    assert sorted(j[0] for j in here + there) == sorted(j[0] for j in jobs)
-
-    def cost(side):
-        return sum(render.DRAW_COST[j[1].__name__] for j in side)
-
-    largest = max(render.DRAW_COST.values())
-    assert abs(cost(here) - (cost(there) + render.HELPER_START)) <= largest
+    drawn = []
+    monkeypatch.setattr(render, "draw", lambda out, name, make, args, svg=False:
+                        drawn.append(name))
+    jobs = [("convergence", figures.convergence, ()), ("parallel", figures.parallel, ()),
+            ("front_matrix", figures.scatter_matrix, ()), ("traces", figures.traces, ())]
+    order = [j[0] for j in render.longest_first(jobs)]
+    assert order == ["traces", "front_matrix", "parallel", "convergence"]
+    # the helper claimed the first two, finished the first, then failed
+    for name in ("claim-0", "done-0", "claim-1"):
+        (tmp_path / name).touch()
+    with open(tmp_path / "stderr", "wb") as stderr:  # where a real helper writes it
+        failing = subprocess.Popen(
+            [sys.executable, "-c", "import sys; sys.stdin.read(); sys.exit('stopped')"],
+            stdin=subprocess.PIPE, stderr=stderr)
+    render.draw_all(tmp_path, jobs, render.Helper(failing, tmp_path))
+    assert drawn == ["parallel", "convergence", "front_matrix"]
+    assert failing.returncode == 1
 
 
 def test_the_cores_others_kept_busy_come_from_two_cpu_readings(monkeypatch):

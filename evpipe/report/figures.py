@@ -129,7 +129,9 @@ def spread(positions: np.ndarray, gap: float) -> np.ndarray:
 
 def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> None:
     """Each pick's number in a column right of the axes, joined to its design by a thin line:
-    numbers never overlap, however close the designs lie."""
+    numbers never overlap, however close the designs lie. The line runs from the design to the
+    number's left edge, unclipped and unshrunk (clipping an arrow by the text's box took an
+    eighth of the figure's drawing time)."""
     ax.autoscale_view()
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     where = points.drop_duplicates("design_id").set_index("design_id")
@@ -143,7 +145,8 @@ def _callouts(ax, points, numbers: pd.DataFrame, colours, x: str, y: str) -> Non
         colour = colours.get(where.loc[row["design_id"], "rule"], "black")
         ax.annotate(row["number"], (xi, yi), xytext=(1.02, ti), textcoords="axes fraction",
                     fontsize=7, va="center", color=colour, annotation_clip=False,
-                    arrowprops=dict(arrowstyle="-", color=colour, linewidth=0.5, alpha=0.7))
+                    arrowprops=dict(arrowstyle="-", color=colour, linewidth=0.5, alpha=0.7,
+                                    relpos=(0.0, 0.5), patchA=None, shrinkA=0, shrinkB=0))
     ax.set(xlim=(x0, x1), ylim=(y0, y1))
 
 

@@ -1,13 +1,14 @@
 """Draw and save a report's figures, some of them in a helper process at the same time.
 
 matplotlib draws in Python on one core and the figures of a report are independent, so on a
-machine with a second core a helper process draws part of them meanwhile (a report's trace
-figures take about as long as its front figures). The helper is a fresh interpreter
-(`python -m evpipe.report.render`), started before the report reads the database so that its
-imports overlap with that; it then reads the path of a pickle of its jobs on stdin. It inherits no
-thread of the study and no open database, and it does not re-run the caller's script. Whatever
-the helper did not draw (no second core, it could not start, it failed) is drawn here, so the
-files are the same either way.
+machine with a second core a helper process draws figures meanwhile. The helper is a fresh
+interpreter (`python -m evpipe.report.render`), started before the report reads the database so
+that its imports overlap with that; it then reads the path of a pickle of the jobs on stdin. It
+inherits no thread of the study and no open database, and it does not re-run the caller's
+script. Both processes take the jobs in one order, longest first (`DRAW_COST`), each job by
+whoever claims it first (a file created exclusively), so neither waits for the other however
+long each figure takes on the machine. Whatever the helper claimed and did not finish (it
+failed) is drawn here afterwards, so the files are the same either way.
 
 Where other processes keep the cores busy, two processes of this report would share what the
 scheduler gives it, about one core, and the helper's start would be lost time. So the CPU time
@@ -70,33 +71,42 @@ def helper_process() -> Iterator[Helper | None]:
 
 
 #: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
-#: the function that draws it; what is not listed counts as 0.5.
-DRAW_COST = {"scatter_matrix": 0.5, "traces": 0.5, "parallel": 0.22, "fronts_2d": 0.23,
-             "convergence": 0.1}
-HELPER_START = 0.3  # the helper's interpreter start (CPU s) that the database read does not hide
+#: the function that draws it; what is not listed counts as 0.5. It orders the jobs, longest
+#: first, so that the two processes finish close together.
+DRAW_COST = {"scatter_matrix": 0.85, "traces": 0.9, "parallel": 0.4, "fronts_2d": 0.45,
+             "convergence": 0.17}
 MIN_READING_S = 0.1  # a shorter CPU reading is a few clock ticks: too coarse to tell
 
 
-def split(jobs: Sequence[Job]) -> tuple[list[Job], list[Job]]:
-    """Jobs for this process and for the helper, of about equal drawing time (longest first)."""
-    here, there, load = [], [], [0.0, HELPER_START]
-    for job in sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 0.5)):
-        side = 0 if load[0] <= load[1] else 1
-        (here, there)[side].append(job)
-        load[side] += DRAW_COST.get(job[1].__name__, 0.5)
-    return here, there
+def longest_first(jobs: Sequence[Job]) -> list[Job]:
+    """Jobs in the order both processes take them: by drawing time, longest first."""
+    return sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 0.5))
 
 
-def draw_all(out_dir: Path, jobs: Sequence[Job], helper_jobs: Sequence[Job],
-             helper: Helper | None, svg: bool = False) -> None:
-    """Draw `jobs` here and `helper_jobs` in the helper meanwhile (here when it fails)."""
-    handed = helper is not None and bool(helper_jobs) and _hand(helper, out_dir, helper_jobs,
-                                                                 svg)
-    for job in jobs:
-        draw(out_dir, *job, svg=svg)
-    if not (handed and _finished(helper)):
-        for job in helper_jobs:
+def draw_all(out_dir: Path, jobs: Sequence[Job], helper: Helper | None,
+             svg: bool = False) -> None:
+    """Draw every job once, here and in the helper meanwhile (here what the helper failed)."""
+    jobs = longest_first(jobs)
+    handed = helper is not None and _hand(helper, out_dir, jobs, svg)
+    mine = set()
+    for i, job in enumerate(jobs):
+        if not handed or _claim(helper.tmp, i):
             draw(out_dir, *job, svg=svg)
+            mine.add(i)
+    if handed:
+        _wait(helper)
+        for i, job in enumerate(jobs):
+            if i not in mine and not (helper.tmp / f"done-{i}").exists():
+                draw(out_dir, *job, svg=svg)
+
+
+def _claim(tmp: Path, i: int) -> bool:
+    """Take job i unless the other process did: an exclusive create of claim-i in `tmp`."""
+    try:
+        os.close(os.open(tmp / f"claim-{i}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True
 
 
 def _cores() -> int:
@@ -144,7 +154,7 @@ def others_cores(helper: Helper) -> float:
 
 
 def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
-    """Give the helper its jobs; False when it is already gone, or stopped because other
+    """Give the helper the jobs; False when it is already gone, or stopped because other
     processes keep the cores busy."""
     busy = others_cores(helper)
     if busy > _cores() - 1.5:
@@ -163,24 +173,27 @@ def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool
     return True
 
 
-def _finished(helper: Helper) -> bool:
-    """Wait for the helper; False (and the reason logged) when it did not draw everything."""
+def _wait(helper: Helper) -> None:
+    """Wait for the helper; log why when it failed (what it did not finish is drawn here)."""
     if helper.process.wait() == 0:
-        return True
+        return
     lines = (helper.tmp / "stderr").read_text(errors="replace").strip().splitlines()
-    log.info("figure helper failed (%s); drawing its figures here",
+    log.info("figure helper failed (%s); drawing its unfinished figures here",
              lines[-1] if lines else f"exit status {helper.process.returncode}")
-    return False
 
 
 def main() -> None:
-    """The helper: wait for the path of a jobs pickle on stdin, then draw them."""
+    """The helper: wait for the path of a jobs pickle on stdin, then draw the jobs it claims,
+    marking each one done (done-i) once its files are written."""
     path = sys.stdin.readline().strip()
     if not path:
         return
+    tmp = Path(path).parent
     out_dir, jobs, svg = pickle.loads(Path(path).read_bytes())
-    for job in jobs:
-        draw(Path(out_dir), *job, svg=svg)
+    for i, job in enumerate(jobs):
+        if _claim(tmp, i):
+            draw(Path(out_dir), *job, svg=svg)
+            (tmp / f"done-{i}").touch()
 
 
 if __name__ == "__main__":

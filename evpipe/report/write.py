@@ -15,7 +15,7 @@ from evpipe.report import figures, sql
 from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
-from evpipe.report.render import Job, draw_all, helper_process, split
+from evpipe.report.render import Job, draw_all, helper_process
 
 log = logging.getLogger(__name__)
 OUTPUTS = ("index.html", "report.md", "*.png", "*.svg")
@@ -210,8 +210,7 @@ def _write(store, run_id: str, out_root: Path | str, out_dir: Path | str | None,
                 old.unlink()
         figs, jobs = _figures(data)
         trace_figs, trace_jobs = _trace_figures(data)
-        # about half in the helper meanwhile
-        draw_all(out, *split(jobs + trace_jobs + analysis_jobs), helper, svg)
+        draw_all(out, jobs + trace_jobs + analysis_jobs, helper, svg)  # the helper meanwhile
     for ref in [*figs.values(), *trace_figs, *(b for b in analyses if isinstance(b, FigureRef))]:
         ref.svg = svg
     blocks = _blocks(data, tabs, figs, trace_figs, analyses)
