@@ -127,6 +127,40 @@ def test_a_finished_design_stays_out_of_the_closed_form_pass():
         assert counts == expected  # (live, inert, off)
 
 
+# Cars short of 120 km/h in the max_speed test, held at their drive envelope: a small pack
+# whose speed peaks as its OCV falls, a voltage-limited one (a steep envelope), a slow one
+# (a low gear ratio: still 0.05 m/s^2 short of its top speed after 250 s) and one that sits at
+# its voltage limit's fall in a cycle of three steps (never settled).
+CREEPERS = [{"ns": 18, "np": 1, "emf": 0.430, "rg": 8.455},
+            {"ns": 80, "np": 10, "emf": 1.924, "rg": 4.390},
+            {"ns": 93, "np": 8, "emf": 0.177, "rg": 1.066},
+            {"ns": 79, "np": 10, "emf": 1.812, "rg": 5.697}]
+
+
+def test_the_closed_form_of_the_creep_agrees_with_stepping():
+    """The fast path's max_speed test advances a creeping car in closed form (`kernel._creep`):
+    its results agree with stepping through every step (as with traces) far inside the
+    accuracy tolerances, they differ (the closed form ran), and the energy balances."""
+    model, scens = evpipe.validate(compose_cfg())
+    ms = next(s for s in scens if s.name == "max_speed")
+    soc_pts, ocv_pts = model.ocv_table
+    args = (param_matrix(model, pd.DataFrame(CREEPERS)), model.motor_kind, ms.speed_ref_mps,
+            ms.dt_s, ms.grade_rad, ms.speed_init_mps, ms.full_demand, soc_pts, ocv_pts, 0, 1,
+            model.tables, model.tabled)
+    stepped, codes, _ = K.simulate_batch(*args)
+    closed, codes_closed, _ = K.simulate_batch(*args, steady_from=0)
+    assert codes.tolist() == codes_closed.tolist() == [0] * len(CREEPERS)
+    assert (stepped[:, O.v_max_reached_mps] * 3.6 < 119.0).all()
+    for column, tol in ((O.v_max_reached_mps, 0.002 / 3.6), (O.p_terminal_peak_w, 10.0),
+                        (O.soc_end, 1e-4)):
+        np.testing.assert_allclose(closed[:, column], stepped[:, column], rtol=0, atol=tol)
+        assert (closed[:, column] != stepped[:, column]).any()
+    np.testing.assert_allclose(closed[:, O.e_chemical_j], stepped[:, O.e_chemical_j], rtol=2e-3)
+    terms = [OUTPUTS.index(name) for name in ENERGY_TERMS]
+    booked = closed[:, terms].sum(axis=1) + closed[:, O.ke_end_j] - closed[:, O.ke_start_j]
+    np.testing.assert_allclose(booked, closed[:, O.e_chemical_j], rtol=1e-9)
+
+
 @pytest.mark.parametrize("path", ["forward", "fast"])
 def test_v10_and_t100_are_recorded_under_full_demand_only(path):
     """The kernel's V10 and 0-100 km/h records exist for the acceleration test, NaN elsewhere."""

@@ -7,8 +7,9 @@ buffer `S`, variable x of lane l at `S[L.x + l]` (the `LANE_VARS` layout, offset
 W): one array with constant offsets is what lets LLVM prove the lanes independent. Constants the
 step would divide by are stored as reciprocals. What cannot vectorise runs in short scalar
 loops, only when needed: moving a design to its next OCV table segment, advancing a settled
-design in closed form (fast path), sub-stepping a step that nears the drive envelope's zero
-speed (`_substeps`) and recording traces.
+design, or one creeping towards its top speed at its drive envelope, in closed form (fast path;
+`_creep`), sub-stepping a step that nears the drive envelope's zero speed (`_substeps`) and
+recording traces.
 
 Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand, the drive
 envelope at the step's end speed (linearised along its secant, `envelope_at_end_nm`), the torque
@@ -91,6 +92,17 @@ STEADY_ERR = 1e-7  # m/s: a tracking error this small leaves the PID integrator 
 SKIP_SOC = 0.002  # largest SoC change advanced in one closed-form step
 NEVER = 1 << 62  # steady_from that disables the closed-form advance
 SUBSTEPS = 16  # sub-steps of a step that nears the drive envelope's zero speed (a power of 2)
+# A lane held at its drive envelope on the tail for STEADY_STEPS steps creeps towards its top
+# speed (or sits at a steep fall of the envelope in a cycle of steps): `_creep` advances it in
+# closed form by as many steps as keep the estimated error of its speed below CREEP_DV_MPS
+# (shared out over the steps left), at least CREEP_MIN_STEPS; if none qualify, the lane steps
+# CREEP_BACKOFF steps before it tries again.
+CREEP_DV_MPS = 2e-4
+CREEP_MIN_STEPS = 50
+CREEP_BACKOFF = 200
+CREEP_PROBE_MPS = 1e-3  # speed offset of the net force's slope
+CREEP_PROBE_S = 10.0  # time over which the OCV's drift is probed
+CREEP_SETTLED = 20.0  # time constants after which an advance ends on the balance of forces
 
 
 W = 16  # designs per group
@@ -105,10 +117,10 @@ LANE_VARS = (
        "aux", "a_trac")
     + ("v", "soc", "integ", "e_prev", "calm", "live", "code", "step", "seg_lo", "seg_hi",
        "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc", "v_prev",
-       "t_env_prev", "secant_dt", "secant_dv")
+       "t_env_prev", "secant_dt", "secant_dv", "creep")
     + FLOWS + ("max_err", "sse", "n_err", "p_peak", "v_max_reached")
     + ("v10_at", "v10_v0", "v10_v1", "v10_h", "t100_at", "t100_v0", "t100_v1", "t100_h")
-    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did", "cliff")
+    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did", "cliff", "jump")
 )
 #: Offset of each lane variable in S (lane l of variable x at S[L.x + l]).
 L = layout("L", LANE_VARS, stride=W, module=__name__)
@@ -158,8 +170,10 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
     from `steady_from` on, where the reference is `ref_tail`. A lane settled there advances by as
     many steps as move its SoC by SKIP_SOC (the rest when it draws no current), at the current
     of the chunk's midpoint OCV, when that midpoint lies on the lane's OCV segment (one step
-    otherwise). Inert: out, or stood still through its step with no torque, no error and no
-    demand left. Off: left its OCV segment, or deferred (the caller moves it on). Lanes lo..hi-1.
+    otherwise). A lane held at its drive envelope there for STEADY_STEPS steps (and not settled)
+    is deferred for the caller's closed form of the creep (`_creep`). Inert: out, or stood
+    still through its step with no torque, no error and no demand left. Off: left its OCV
+    segment, or deferred (the caller moves it on). Lanes lo..hi-1.
 
     `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
     settled on the tail is deferred: not committed, left for the caller to advance in closed
@@ -194,6 +208,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             t_em = t_drive
             f_fb = 0.0
             frozen = True
+            pushing = False
         else:
             brake_max = S[L.brake_max + l]
             a_cmd = demand_mps2(S[L.kp + l], S[L.ki + l], S[L.kd + l], brake_max, err, integ,
@@ -203,8 +218,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             t_regen = regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux, tabled) \
                 * regen_fade(v, S[L.inv_fade + l])
             t_em = split_torque_nm(t_req, t_drive, t_regen)
-            saturated = (drive_saturated(t_req, t_drive, err)
-                         or braking_saturated(a_cmd, brake_max, err))
+            pushing = drive_saturated(t_req, t_drive, err)
+            saturated = pushing or braking_saturated(a_cmd, brake_max, err)
             f_fb = min(f_dem - wheel_force_n(gc, t_em - drag_nm), 0.0)
             integ = integrated(integ, err, h1, saturated)
             frozen = saturated or abs(err) <= STEADY_ERR
@@ -220,6 +235,9 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         steps = 1.0
         inv_cap = pc.inv_capacity_as
         settled_tail = tail and calm >= STEADY_STEPS
+        # Held at the drive envelope: a count up, kept below 0 while backing off (`_creep`).
+        creep = S[L.creep + l] + 1.0 if pushing else min(S[L.creep + l], 0.0)
+        jump = tail and creep >= STEADY_STEPS and not settled_tail
         if chunks and settled_tail and frac == 1.0 and math.isfinite(current):
             rate = abs(current) * dt * inv_cap  # SoC change per step
             chunk = n - kl
@@ -238,7 +256,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         cliff = (live and not chunks and fall_unseen(gc, d_t, d_v, h1, S[L.inv_m_eff + l])
                  and past_zero_torque(m, gc.k_g * reach_mps(v, v_new),
                                       S[L.mod_max + l] * voc * 0.5))
-        defer = live and (settled_tail or cliff) and not chunks
+        defer = live and (settled_tail or jump or cliff) and not chunks
         ok = live and math.isfinite(current) and not defer
         soc_new = soc_after(soc, current, h, inv_cap) if ok else soc
         v_end = v_new if ok else v
@@ -281,6 +299,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         S[L.secant_dv + l] = d_v if ok else secant_dv0
         S[L.e_prev + l] = err if ok else e_prev
         S[L.calm + l] = calm if ok else calm0
+        S[L.creep + l] = creep if live else S[L.creep + l]
         S[L.voc + l] = voc if live else voc0
         S[L.v_max_reached + l] = max(v_max, v_end)
         S[L.step + l] = kl + n_steps
@@ -291,6 +310,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         S[L.live + l] = 0.0 if done else 1.0
         S[L.did + l] = 1.0 if ok else 0.0
         S[L.cliff + l] = 1.0 if cliff else 0.0
+        S[L.jump + l] = 1.0 if defer and jump and not cliff else 0.0
         n_live += not done
         n_off += defer or (ok and not S[L.seg_lo + l] <= soc_new < S[L.seg_hi + l])
         n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
@@ -357,6 +377,162 @@ def _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n, t
                      tabs, frac)
     S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l], \
         S[L.tr_wm + l] = tr
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _on_envelope(S, l, m, pc, gc, tabs, v, voc):
+    """Lane l held at its drive envelope at speed v and OCV voc: motor torque, viscous drag
+    torque, motor force at the wheels and road load."""
+    wm = gc.k_g * v
+    drag_nm = S[L.b_visc + l] * wm
+    f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
+    t_em = min(drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
+                        True),
+               traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+    return t_em, drag_nm, wheel_force_n(gc, t_em - drag_nm), f_res
+
+
+@njit(cache=True, error_model="numpy")
+def _net_force_n(S, l, m, pc, gc, tabs, v, voc):
+    """Net force on lane l at its drive envelope [N]."""
+    _, _, f_motor, f_res = _on_envelope(S, l, m, pc, gc, tabs, v, voc)
+    return f_motor - f_res
+
+
+@njit(cache=True, error_model="numpy")
+def _draw(S, l, m, pc, tabs, t_em, wm, voc):
+    """Motor power, terminal power and pack current of lane l at torque t_em and speed wm."""
+    p_motor = electrical_power_w(m, tabs, t_em, wm, True)
+    p_term = battery_power_w(p_motor, S[L.eta_inv + l], S[L.inv_eta_inv + l]) + S[L.aux + l]
+    eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, True)
+    return p_motor, p_term, current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _creep_u(a0, lam, beta, t):
+    """Speed gained in time t by v' = a0 - lam u + beta t (u the speed gained) [m/s]."""
+    amp = a0 / lam - beta / (lam * lam)
+    return amp * -math.expm1(-lam * t) + beta * t / lam
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _creep_a(a0, lam, beta, t):
+    """Acceleration at time t of v' = a0 - lam u + beta t [m/s^2]."""
+    return (a0 - beta / lam) * math.exp(-lam * t) + beta / lam
+
+
+@njit(cache=True, error_model="numpy")
+def _creep(S, l, kind, n, dt, ref_tail, tabs):
+    """Advance lane l, held at its drive envelope, in closed form; whether it did.
+
+    Such a lane creeps towards its top speed (where the car is short of the reference), or sits
+    at it in a cycle of steps where the envelope falls steeply (a voltage limit), never settled.
+
+    Near its top speed the net force is linear in the speed and in the OCV, which falls at a
+    steady rate: m v' = F0 + F_v u + F_t t with F_v the slope at the lane's speed and F_t the
+    OCV's drift (both probed), a linear equation solved exactly (`_creep_u`). The advance spans
+    as many steps as keep it on its OCV segment and its estimated speed error below its share
+    of CREEP_DV_MPS: the linearisation's force error at the end, acting over the advance or the
+    time constant, whichever is shorter (halved until it is, down to CREEP_MIN_STEPS). An
+    advance over CREEP_SETTLED time constants from a car that has (all but) reached its top
+    speed ends on the balance of forces (the car follows its falling top speed): where the
+    linearisation misses it (the OCV moves a steep fall of the envelope), one Newton step there
+    sets the end speed, and the error estimate is the next one's. The drive must stay saturated
+    up to the advance's highest speed (a falling OCV may slow the car after a peak). Every flow
+    is booked at the advance's time-mean speed and mid OCV over a pair of speeds around it that
+    carry the kinetic energy's exact change, so the accounts balance, with the motor force that
+    carries the road load and that change (on a steep envelope the torque follows from the
+    balance of forces, not from the speed); the peak power is the larger of its ends'.
+    """
+    m, pc, gc = _lane_motor(S, l, kind), _lane_pack(S, l), _lane_gear(S, l)
+    m_eff, inv_cap = S[L.m_eff + l], pc.inv_capacity_as
+    v0, soc0, kl = S[L.v + l], S[L.soc + l], S[L.step + l]
+    voc0 = _lane_ocv(S, l, soc0)
+    t_em0, _, f_motor0, f_res0 = _on_envelope(S, l, m, pc, gc, tabs, v0, voc0)
+    f0 = f_motor0 - f_res0
+    f_v = (_net_force_n(S, l, m, pc, gc, tabs, v0 + CREEP_PROBE_MPS, voc0) - f0) / CREEP_PROBE_MPS
+    _, p_term0, i0 = _draw(S, l, m, pc, tabs, t_em0, gc.k_g * v0, voc0)
+    if not (f_v < 0.0 and i0 > 0.0):
+        return False
+    rate = i0 * inv_cap  # SoC per second
+    voc_at = _lane_ocv(S, l, soc0 - rate * CREEP_PROBE_S)  # the segment's line, extended
+    f_t = (_net_force_n(S, l, m, pc, gc, tabs, v0, voc_at) - f0) / CREEP_PROBE_S
+    a0, lam, beta = f0 / m_eff, -f_v / m_eff, f_t / m_eff
+    n_left = n - kl
+    floor_soc = max(S[L.seg_lo + l], pc.soc_min)
+    steps = min(n_left, math.floor((soc0 - floor_soc) / (rate * dt)) - 1.0)
+    while True:
+        if steps < CREEP_MIN_STEPS:
+            return False
+        t = steps * dt
+        u_t = _creep_u(a0, lam, beta, t)
+        voc_t = _lane_ocv(S, l, soc0 - rate * t)
+        f_end = _net_force_n(S, l, m, pc, gc, tabs, v0 + u_t, voc_t)
+        budget = CREEP_DV_MPS * steps / n_left
+        if abs(f_end - (f0 + f_v * u_t + f_t * t)) / m_eff * min(t, 1.0 / lam) <= budget:
+            break
+        if lam * t >= CREEP_SETTLED and a0 <= lam * CREEP_DV_MPS:  # no rise left to miss
+            f_want = m_eff * _creep_a(a0, lam, beta, t)
+            f_v_end = (_net_force_n(S, l, m, pc, gc, tabs, v0 + u_t + CREEP_PROBE_MPS, voc_t)
+                       - f_end) / CREEP_PROBE_MPS
+            shift = (f_want - f_end) / f_v_end
+            f_next = _net_force_n(S, l, m, pc, gc, tabs, v0 + u_t + shift, voc_t)
+            if f_v_end < 0.0 and abs((f_want - f_next) / f_v_end) <= budget:
+                u_t += shift
+                break
+        steps = math.floor(0.5 * steps)
+    v_t, u_peak = v0 + u_t, max(u_t, 0.0)
+    amp = a0 / lam - beta / (lam * lam)
+    if beta < 0.0 and a0 > 0.0:  # the speed peaks where the OCV's drift overtakes the creep
+        t_peak = -math.log(-beta / (lam * lam * amp)) / lam
+        if t_peak < t:
+            u_peak = max(_creep_u(a0, lam, beta, t_peak), u_t)
+    v_peak = v0 + u_peak
+    err_peak = ref_tail - v_peak
+    t_env, drag_peak, _, _ = _on_envelope(S, l, m, pc, gc, tabs, v_peak, voc_t)
+    a_cmd = demand_mps2(S[L.kp + l], S[L.ki + l], S[L.kd + l], S[L.brake_max + l], err_peak,
+                        S[L.integ + l], err_peak, 1.0 / dt)
+    if not drive_saturated(shaft_torque_nm(gc, m_eff * a_cmd) + drag_peak, t_env, err_peak):
+        return False
+    # The accounts at the time-mean speed and the mid OCV, with the motor force that carries the
+    # road load there and the kinetic energy's change (on a steep envelope the torque follows
+    # from the balance of forces, not from the speed).
+    u_lin = _creep_u(a0, lam, beta, t)  # u_t less its Newton shift (grown over the advance)
+    v_mean = (v0 + amp * (1.0 + math.expm1(-lam * t) / (lam * t)) + 0.5 * beta * t / lam
+              + 0.5 * (u_t - u_lin))
+    half = 0.25 * (v_t * v_t - v0 * v0) / v_mean  # v_mean -+ half: the kinetic energy's change
+    voc_mid = _lane_ocv(S, l, soc0 - 0.5 * rate * t)
+    wm = gc.k_g * v_mean
+    drag_nm = S[L.b_visc + l] * wm
+    f_res = road_load_n(v_mean, S[L.f_static + l], S[L.aero_k + l])
+    t_em = shaft_torque_nm(gc, f_res + m_eff * 2.0 * half / t) + drag_nm
+    f_motor = wheel_force_n(gc, t_em - drag_nm)
+    p_motor, p_term, current = _draw(S, l, m, pc, tabs, t_em, wm, voc_mid)
+    soc_t = soc_after(soc0, current, t, inv_cap)
+    wm_t = gc.k_g * v_t
+    f_end = road_load_n(v_t, S[L.f_static + l], S[L.aero_k + l]) \
+        + m_eff * _creep_a(a0, lam, beta, t)
+    t_end = shaft_torque_nm(gc, f_end) + S[L.b_visc + l] * wm_t
+    _, p_term_t, current_t = _draw(S, l, m, pc, tabs, t_end, wm_t, voc_t)
+    if not (math.isfinite(current) and math.isfinite(current_t)):
+        return False
+    add_flows(S, FLOWS_AT + l, W,
+              step_flows_w(voc_mid, current, p_term, S[L.aux + l], p_motor, t_em, drag_nm,
+                           f_motor, wm, v_mean - half, v_mean + half, 1.0 / t, m_eff,
+                           S[L.roll_n + l], S[L.grade_n + l], f_res), t)
+    S[L.p_peak + l] = max(S[L.p_peak + l], p_term0, p_term_t)
+    S[L.max_err + l] = max(S[L.max_err + l], ref_tail - v0, ref_tail - v_t)
+    S[L.sse + l] += (ref_tail - v_mean) ** 2 * steps
+    S[L.n_err + l] += steps
+    S[L.v_max_reached + l] = max(S[L.v_max_reached + l], v_peak)
+    S[L.v + l], S[L.soc + l], S[L.e_prev + l] = v_t, soc_t, ref_tail - v_t
+    S[L.v_prev + l], S[L.t_env_prev + l] = math.nan, math.nan  # the secant carries on
+    S[L.voc + l] = _lane_ocv(S, l, soc_t)
+    S[L.step + l] = kl + steps
+    S[L.code + l] = float(state_failure(v_t, soc_t, pc.soc_min))
+    S[L.live + l] = 0.0 if S[L.code + l] != 0.0 or kl + steps >= n else 1.0
+    S[L.did + l] = 1.0
+    return True
 
 
 @njit(cache=True, error_model="numpy")
@@ -507,9 +683,12 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
                 if S[L.live + l] > 0.0 and S[L.cliff + l] > 0.0:  # deferred: nearing zero torque
                     _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n,
                               tabs, soc_pts, ocv_pts, ocv_k)
-                elif S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled on the tail
-                    _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
-                                 steady_from, n, tabs, 1.0)
+                elif S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled or creeping
+                    if S[L.jump + l] > 0.0 and not _creep(S, l, kind, n, dt, ref_tail, tabs):
+                        S[L.creep + l] = -CREEP_BACKOFF
+                    if S[L.did + l] == 0.0:
+                        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
+                                     steady_from, n, tabs, 1.0)
                 if S[L.live + l] > 0.0 and not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
                     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
             n_live = 0
