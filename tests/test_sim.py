@@ -161,6 +161,30 @@ def test_the_closed_form_of_the_creep_agrees_with_stepping():
     np.testing.assert_allclose(booked, closed[:, O.e_chemical_j], rtol=1e-9)
 
 
+# Tiny packs (Table 1's box) whose power limit fades as the SoC falls: settled on the tail of
+# max_speed or acceleration, they are advanced in chunks of many steps.
+FADING = [{"ns": 1, "np": 8, "emf": 0.391278, "rg": 7.419299},
+          {"ns": 1, "np": 8, "emf": 0.47432, "rg": 8.392104},
+          {"ns": 1, "np": 8, "emf": 1.039439, "rg": 2.138432},
+          {"ns": 1, "np": 1, "emf": 1.018986, "rg": 4.739516},
+          {"ns": 4, "np": 2, "emf": 1.650411, "rg": 5.429854},
+          {"ns": 4, "np": 1, "emf": 1.916759, "rg": 6.52809}]
+
+
+def test_settled_chunks_book_their_own_kinetic_energy():
+    """A settled car whose power limit fades advances in chunks that carry the fade on: its
+    accounts balance as a stepped car's do, and its results agree with stepping through every
+    step (as with traces) far inside the accuracy tolerances."""
+    res = _run(FADING)
+    e = res.energy[res.energy.scenario.isin(["max_speed", "acceleration"])]
+    booked = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
+    np.testing.assert_allclose(booked, e.e_chemical_j, rtol=1e-9)
+    chunked, stepped = res.wide(), _run(FADING, traces=True).wide()
+    for column, tol in (("max_speed.soc_end", 1e-4), ("max_speed.max_speed_kmh", 0.01),
+                        ("acceleration.v10_kmh", 0.01), ("acceleration.vmax_kmh", 0.01)):
+        np.testing.assert_allclose(chunked[column], stepped[column], rtol=0, atol=tol)
+
+
 @pytest.mark.parametrize("path", ["forward", "fast"])
 def test_v10_and_t100_are_recorded_under_full_demand_only(path):
     """The kernel's V10 and 0-100 km/h records exist for the acceleration test, NaN elsewhere."""

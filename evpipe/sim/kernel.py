@@ -170,10 +170,12 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
     from `steady_from` on, where the reference is `ref_tail`. A lane settled there advances by as
     many steps as move its SoC by SKIP_SOC (the rest when it draws no current), at the current
     of the chunk's midpoint OCV, when that midpoint lies on the lane's OCV segment (one step
-    otherwise). A lane held at its drive envelope there for STEADY_STEPS steps (and not settled)
-    is deferred for the caller's closed form of the creep (`_creep`). Inert: out, or stood
-    still through its step with no torque, no error and no demand left. Off: left its OCV
-    segment, or deferred (the caller moves it on). Lanes lo..hi-1.
+    otherwise); its speed moves on at the step's rate (a power limit's slow fade), so that the
+    flows book the chunk's own change of kinetic energy. A lane held at its drive envelope there
+    for STEADY_STEPS steps (and not settled) is deferred for the caller's closed form of the
+    creep (`_creep`). Inert: out, or stood still through its step with no torque, no error and
+    no demand left. Off: left its OCV segment, or deferred (the caller moves it on). Lanes
+    lo..hi-1.
 
     `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
     settled on the tail is deferred: not committed, left for the caller to advance in closed
@@ -249,6 +251,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
                 voc = _lane_ocv(S, l, soc_mid)
                 current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
         h = steps * h1
+        if chunks:  # a chunk carries the step's speed change on (a power limit's slow fade)
+            v_new = v + steps * (v_new - v)
         # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
         # store is unconditional, a select of the new or the kept value. Deferred lanes are
         # left to the caller: settled ones for the closed-form advance, those nearing the
@@ -262,8 +266,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         v_end = v_new if ok else v
         # The flows of a step that is not committed count 0 times; its current may be NaN.
         flows = step_flows_w(voc, current if ok else 0.0, p_term, aux, p_motor, t_em, drag_nm,
-                             f_motor, wm_mid, v, v_new, inv_h1, S[L.m_eff + l], S[L.roll_n + l],
-                             S[L.grade_n + l], f_res)
+                             f_motor, wm_mid, v, v_new, inv_h1 / steps, S[L.m_eff + l],
+                             S[L.roll_n + l], S[L.grade_n + l], f_res)
         add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
         S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
