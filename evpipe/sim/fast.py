@@ -34,7 +34,6 @@ import numpy as np
 from numba import njit, prange
 
 from evpipe.components.battery import (
-    current_for_power_a,
     ocv_segment,
     ocv_slopes,
     open_circuit_v,
@@ -46,8 +45,6 @@ from evpipe.components.controller import (
     integrated,
     regen_fade,
 )
-from evpipe.components.inverter import battery_power_w
-from evpipe.components.motor import electrical_power_w
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
 from evpipe.sim import kernel as K
@@ -59,8 +56,8 @@ from evpipe.sim.step import (
     FAIL_SOC_MIN,
     FLOWS,
     add_flows,
-    battery_efficiency,
     drive_limit_nm,
+    electric_draw,
     envelope_span_rad_s,
     flows_to_outputs,
     loads_of,
@@ -255,10 +252,9 @@ def _electric(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, tabled):
             f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
             f_motor = wheel_force_n(gc, t_em - drag_nm)
             wm_mid = gc.k_g * (0.5 * (v + v_new))
-            p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
-            p_term = battery_power_w(p_motor, S[Q.eta_inv + l], S[Q.inv_eta_inv + l]) + aux
-            eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
-            current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
+            p_motor, p_term, _, _, current = electric_draw(
+                m, pc, tabs, S[Q.eta_inv + l], S[Q.inv_eta_inv + l], aux, t_em, wm_mid, voc,
+                tabled)
             S[Q.charge + l] += current * dt
             flows = step_flows_w(voc, current, p_term, aux, p_motor, t_em, drag_nm, f_motor,
                                  wm_mid, v, v_new, inv_dt, S[Q.m_eff + l], S[Q.roll_n + l],

@@ -46,10 +46,8 @@ from evpipe.components.controller import (
     inv_fade_speed,
     regen_fade,
 )
-from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import (
     MotorConsts,
-    electrical_power_w,
     past_zero_torque,
 )
 from evpipe.components.transmission import GearConsts, shaft_torque_nm, wheel_force_n
@@ -61,8 +59,8 @@ from evpipe.sim.step import (
     KMH_100,
     V10_S,
     add_flows,
-    battery_efficiency,
     drive_nm,
+    electric_draw,
     envelope_at_end_nm,
     envelope_secant,
     fall_unseen,
@@ -196,12 +194,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         v, soc, integ, e_prev = S[L.v + l], S[L.soc + l], S[L.integ + l], S[L.e_prev + l]
         aux = S[L.aux + l]
         voc = _lane_ocv(S, l, soc)
-        wm = gc.k_g * v
-        drag_nm = S[L.b_visc + l] * wm
         err = err_ref - v
-        f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
-        t_env = min(drive_nm(m, pc, tabs, eta_inv, S[L.mod_max + l], wm, voc, aux, tabled),
-                    traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+        wm, drag_nm, f_res, t_env = _envelope(S, l, m, pc, gc, tabs, v, voc, tabled)
         d_t, d_v = envelope_secant(t_env, S[L.t_env_prev + l], v, S[L.v_prev + l],
                                    S[L.secant_dt + l], S[L.secant_dv + l])
         h1, inv_h1 = dt * frac, inv_dt / frac  # a step, or a sub-step of `_substeps`
@@ -228,10 +222,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         f_motor = wheel_force_n(gc, t_em - drag_nm)
         v_new = speed_after_mps(v, h1, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
         wm_mid = gc.k_g * (0.5 * (v + v_new))
-        p_motor = electrical_power_w(m, tabs, t_em, wm_mid, tabled)
-        p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux
-        eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
-        current = current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
+        p_motor, p_term, eta_b, inv_eta_b, current = electric_draw(
+            m, pc, tabs, eta_inv, inv_eta_inv, aux, t_em, wm_mid, voc, tabled)
         settled = frozen and -STEADY_DOWN_MPS2 * h1 <= v_new - v <= STEADY_UP_MPS2 * h1
         calm = S[L.calm + l] + 1.0 if settled else 0.0
         steps = 1.0
@@ -384,15 +376,23 @@ def _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n, t
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _on_envelope(S, l, m, pc, gc, tabs, v, voc):
-    """Lane l held at its drive envelope at speed v and OCV voc: motor torque, viscous drag
-    torque, motor force at the wheels and road load."""
+def _envelope(S, l, m, pc, gc, tabs, v, voc, tabled):
+    """Lane l's drive envelope at speed v and OCV voc, the lower of the motor's and the grip's:
+    motor speed, viscous drag torque, road load and the envelope's torque."""
     wm = gc.k_g * v
     drag_nm = S[L.b_visc + l] * wm
     f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
-    t_em = min(drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
-                        True),
-               traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+    t_env = min(drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
+                         tabled),
+                traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+    return wm, drag_nm, f_res, t_env
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _on_envelope(S, l, m, pc, gc, tabs, v, voc):
+    """Lane l held at its drive envelope at speed v and OCV voc: motor torque, viscous drag
+    torque, motor force at the wheels and road load."""
+    _, drag_nm, f_res, t_em = _envelope(S, l, m, pc, gc, tabs, v, voc, True)
     return t_em, drag_nm, wheel_force_n(gc, t_em - drag_nm), f_res
 
 
@@ -406,10 +406,10 @@ def _net_force_n(S, l, m, pc, gc, tabs, v, voc):
 @njit(cache=True, error_model="numpy")
 def _draw(S, l, m, pc, tabs, t_em, wm, voc):
     """Motor power, terminal power and pack current of lane l at torque t_em and speed wm."""
-    p_motor = electrical_power_w(m, tabs, t_em, wm, True)
-    p_term = battery_power_w(p_motor, S[L.eta_inv + l], S[L.inv_eta_inv + l]) + S[L.aux + l]
-    eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, True)
-    return p_motor, p_term, current_for_power_a(pc, p_term, voc, eta_b, inv_eta_b)
+    p_motor, p_term, _, _, current = electric_draw(m, pc, tabs, S[L.eta_inv + l],
+                                                   S[L.inv_eta_inv + l], S[L.aux + l], t_em,
+                                                   wm, voc, True)
+    return p_motor, p_term, current
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -14,10 +14,17 @@ import math
 import numpy as np
 from numba import njit
 
-from evpipe.components.battery import charge_limit_a, discharge_limit_a, pack_consts
+from evpipe.components.battery import (
+    charge_limit_a,
+    current_for_power_a,
+    discharge_limit_a,
+    pack_consts,
+)
+from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import (
     KIND_MAP,
     drive_torque_max_nm,
+    electrical_power_w,
     motor_consts,
     regen_torque_max_nm,
 )
@@ -85,6 +92,18 @@ def battery_efficiency(pc, tabs, p_term_w, tabled):
         eta = pc.eta * table_value(tabs[TAB_BATTERY], p_term_w * pc.inv_energy_wh)
         return eta, 1.0 / eta
     return pc.eta, pc.inv_eta
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def electric_draw(m, pc, tabs, eta_inv, inv_eta_inv, aux_w, t_em, wm, voc, tabled):
+    """The electrical side of a motor torque t_em at motor speed wm and OCV voc: motor power,
+    terminal power (with the auxiliary load), the battery's efficiency and its reciprocal, and
+    the pack current [W, W, -, -, A]."""
+    p_motor = electrical_power_w(m, tabs, t_em, wm, tabled)
+    p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux_w
+    eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
+    return p_motor, p_term, eta_b, inv_eta_b, current_for_power_a(pc, p_term, voc, eta_b,
+                                                                  inv_eta_b)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
