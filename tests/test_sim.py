@@ -118,12 +118,12 @@ def test_a_finished_design_stays_out_of_the_closed_form_pass():
     params = param_matrix(model, pd.DataFrame([DEFAULT]))
     ocv_k = ocv_slopes(soc_pts, ocv_pts)
     S = np.zeros(len(K.LANE_VARS) * K.W)
-    K._load(S, 0, params[0], model.motor_kind, 0.0, 0.0, soc_pts, ocv_pts, ocv_k)
+    K._load(S, 0, params[0], model.motor_kind, 0.0, 0.0, 0.1, soc_pts, ocv_pts, ocv_k)
     S[K.L.calm] = 10 * K.STEADY_STEPS  # settled at standstill on a zero tail...
     for live, expected in ((1.0, (1, 0, 1)), (0.0, (0, 1, 0))):  # ... deferred while live
         S[K.L.live] = live
-        counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.1, 10.0, 0, 10,
-                                  model.tables, False)
+        counts = K._advance_lanes(S, 1, model.motor_kind, False, 5, 0.0, 0.0, 0.0, 0.1, 10.0, 0,
+                                  10, model.tables, False)
         assert counts == expected  # (live, inert, off)
 
 
@@ -193,6 +193,34 @@ def test_v10_and_t100_are_recorded_under_full_demand_only(path):
     assert 5.0 < energy.loc["acceleration", "t_100kmh_s"] < 30.0
     for scenario in ("nedc", "max_speed"):
         assert np.isnan(energy.loc[scenario, ["v10_mps", "t_100kmh_s"]].astype(float)).all()
+
+
+@pytest.mark.parametrize("kp, ki, kd, h", [(3.0, 2.0, 0.0, 0.1), (3.0, 2.0, 0.0, 0.1 / 16),
+                                          (100.0, 100.0, 10.0, 0.1), (3.0, 0.0, 0.0, 0.1),
+                                          (0.0, 0.0, 0.0, 0.1), (0.1, 100.0, 0.0, 1.0)])
+def test_the_pid_step_is_the_exponential_of_its_loop(kp, ki, kd, h):
+    """`tracking_consts` against scipy's matrix exponential of (1 + kd) e' = -kp e - ki I + u,
+    I' = e, u held (stiff, undamped, pure P, no gains)."""
+    from scipy.linalg import expm
+
+    from evpipe.components.controller import tracking_consts
+
+    g = 1.0 / (1.0 + kd)
+    x = expm(np.array([[-kp * g, -ki * g, g], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]) * h)
+    got = tracking_consts(kp, ki, kd, h)
+    assert np.allclose(got, [x[0, 0], x[0, 1], x[0, 2], x[1, 0], x[1, 1], x[1, 2]],
+                       rtol=1e-12, atol=1e-13)
+
+
+def test_a_car_that_follows_its_demand_drives_the_same_speed_at_any_step():
+    """The PID integrated exactly over each step: the default car, which follows NEDC without
+    meeting an envelope, drives within 0.01 km/h of its speed at dt 0.01 s at dt 0.1 s (measured
+    0.0025 km/h); a PID sampled at each step's start lagged NEDC's ramps by 0.085 km/h more."""
+    speeds = [_run([DEFAULT], f"sim.dt_s={dt}", "sim.trace_dt_s=1.0", "sim.path=forward",
+                   "performance=[]", traces=["nedc"]).traces.speed_kmh.to_numpy()
+              for dt in (0.1, 0.01)]
+    assert len(speeds[0]) == len(speeds[1]) == 1180
+    assert np.abs(speeds[0] - speeds[1]).max() < 0.01
 
 
 def test_dt_convergence():

@@ -35,11 +35,13 @@ from evpipe.components.base import ConfigError
 from evpipe.components.battery import current_for_power_a, soc_after
 from evpipe.components.controller import (
     braking_saturated,
-    demand_mps2,
     drive_saturated,
     integrated,
     inv_fade_speed,
+    loop_input,
     regen_fade,
+    tracking_consts,
+    tracking_step,
 )
 from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import MOTOR_KINDS, drive_torque_max_nm, regen_torque_max_nm
@@ -142,7 +144,8 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     f_static, roll_n, grade_n, aero_k = loads_of(p, grade)
     r, emf, poles = p[P.motor_resistance_ohm], p[P.motor_emf_nm_per_a], p[P.motor_pole_pairs]
     b_visc, eta_inv = p[P.motor_viscous_nm_s_per_rad], p[P.inverter_efficiency]
-    kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
+    tc = tracking_consts(p[P.controller_kp_per_s], p[P.controller_ki_per_s2],
+                         p[P.controller_kd], dt)
     brake_max, inv_dt = p[P.controller_brake_decel_max_mps2], 1.0 / dt
     l_self, l_mutual = p[P.motor_inductance_h], p[P.motor_mutual_inductance_h]
     l_diff = l_self - l_mutual
@@ -150,7 +153,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
     inv_h = 1.0 / h
     a_d, b_d = _trapezoid(l_diff, r, h)
     a_0, b_0 = _trapezoid(l_self + 2.0 * l_mutual, r, h)
-    v, soc, integ, e_prev = v0, p[P.battery_soc_init], 0.0, ref[0] - v0
+    v, soc, integ = v0, p[P.battery_soc_init], 0.0
     theta, ia, ib, ic = 0.0, 0.0, 0.0, 0.0
     s0, s1, s2 = _phase_sines(theta)
     out[:] = 0.0
@@ -170,16 +173,18 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
         wm0 = k_g * v
         err = ref[k] - v
         f_dem = 0.0
+        saturated, integ_end, rise = True, integ, ref[k + 1] - ref[k]
         if not full_demand:  # the forward kernel's PID, anti-windup and braking demand
-            a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
+            f_res0 = road_load_n(v, f_static, aero_k)
+            a_cmd, integ_end = tracking_step(tc, err, integ,
+                                             loop_input(rise, inv_dt, f_res0, inv_m_eff, v),
+                                             inv_dt, brake_max)
             f_dem = m_eff * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + b_visc * wm0
-            grip0 = traction_nm(gc, m_eff, a_trac, road_load_n(v, f_static, aero_k), b_visc * wm0)
+            grip0 = traction_nm(gc, m_eff, a_trac, f_res0, b_visc * wm0)
             saturated = (drive_saturated(t_req, _drive_max(p, wm0, v_avail, p_drive, grip0, tabs),
                                          err)
                          or braking_saturated(a_cmd, brake_max, err))
-            integ = integrated(integ, err, dt, saturated)
-        e_prev = err
         sum_p, sum_i, sum_t = 0.0, 0.0, 0.0
         v_step0 = v
         for j in range(nsub):
@@ -243,6 +248,7 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             code = state_failure(v, soc, pack.soc_min)
             if code:
                 break
+        integ = integrated(integ, integ_end, saturated, v == 0.0, err, rise, dt)
         # Step values: the peak is taken on step means, like the forward kernel's per-step power.
         out[O.p_terminal_peak_w] = max(out[O.p_terminal_peak_w], sum_p / nsub)
         out[O.max_abs_error_mps] = max(out[O.max_abs_error_mps], abs(err))

@@ -15,7 +15,7 @@ draws power there).
 A design whose demand reaches its drive envelope cannot follow the trajectory from there on: the
 pass hands it over to the forward kernel at the start of an earlier block of steps (at least
 HANDOVER_STEPS before the first step that binds), with its state there: the trajectory's speed,
-PID integral and error, the pass's SoC, energy flows and peak power, the trajectory's tracking
+PID integral, the pass's SoC, energy flows and peak power, the trajectory's tracking
 statistics so far. Until it binds a design's speed is the trajectory's, so the forward kernel
 carries on as if it had simulated those steps itself. In a 100 x 100 study of the paper's
 problem, most designs that bind do so first in the EUDC's last acceleration (10th to 90th
@@ -41,9 +41,11 @@ from evpipe.components.battery import (
 )
 from evpipe.components.controller import (
     braking_saturated,
-    demand_mps2,
     integrated,
+    loop_input,
     regen_fade,
+    tracking_consts,
+    tracking_step,
 )
 from evpipe.components.transmission import shaft_torque_nm, wheel_force_n
 from evpipe.components.vehicle import kinetic_energy_j, road_load_n, speed_after_mps
@@ -92,9 +94,9 @@ TRAJECTORY_PARAMS = (P.vehicle_mass_kg, P.vehicle_frontal_area_m2, P.vehicle_dra
                      P.controller_kd, P.controller_brake_decel_max_mps2)
 # Node statistics of a trajectory, interpolated per design like the speeds.
 (S_MAXERR, S_SSE, S_NERR, S_VMAX, S_VEND) = range(5)
-# A node trajectory's state at the start of each step: PID integral and error, and the tracking
-# statistics of the steps before (largest error, sum of squared errors, top speed so far).
-(N_INTEG, N_EPREV, N_MAXERR, N_SSE, N_VMAX) = range(5)
+# A node trajectory's state at the start of each step: PID integral, and the tracking statistics
+# of the steps before (largest error, sum of squared errors, top speed so far).
+(N_INTEG, N_MAXERR, N_SSE, N_VMAX) = range(4)
 
 
 @njit(cache=True, error_model="numpy")
@@ -140,24 +142,28 @@ def pid_trajectory(p, ref, dt, grade, v0, m_eff, speed, accel_cmd, stats, state)
     state[:, 0..n-1] (N_INTEG ... at each step's start).
     """
     f_static, _, _, aero_k = loads_of(p, grade)
-    kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
+    tc = tracking_consts(p[P.controller_kp_per_s], p[P.controller_ki_per_s2],
+                         p[P.controller_kd], dt)
     brake_max = p[P.controller_brake_decel_max_mps2]
     inv_m_eff, inv_dt = 1.0 / m_eff, 1.0 / dt
     n = ref.shape[0] - 1
-    v, integ, e_prev = v0, 0.0, ref[0] - v0
+    v, integ = v0, 0.0
     max_err = sse = 0.0
     v_max = v0
     for k in range(n):
         speed[k] = v
-        state[N_INTEG, k], state[N_EPREV, k], state[N_MAXERR, k] = integ, e_prev, max_err
+        state[N_INTEG, k], state[N_MAXERR, k] = integ, max_err
         state[N_SSE, k], state[N_VMAX, k] = sse, v_max
         err = ref[k] - v
-        a_cmd = demand_mps2(kp, ki, kd, brake_max, err, integ, e_prev, inv_dt)
-        integ = integrated(integ, err, dt, braking_saturated(a_cmd, brake_max, err))
-        e_prev = err
+        f_res = road_load_n(v, f_static, aero_k)
+        rise = ref[k + 1] - ref[k]
+        a_cmd, integ_end = tracking_step(tc, err, integ,
+                                         loop_input(rise, inv_dt, f_res, inv_m_eff, v), inv_dt,
+                                         brake_max)
         accel_cmd[k] = a_cmd
-        v_new = speed_after_mps(v, dt, m_eff * a_cmd - road_load_n(v, f_static, aero_k),
-                                inv_m_eff)
+        v_new = speed_after_mps(v, dt, m_eff * a_cmd - f_res, inv_m_eff)
+        integ = integrated(integ, integ_end, braking_saturated(a_cmd, brake_max, err),
+                           v_new == 0.0, err, rise, dt)
         max_err = max(max_err, abs(err))
         sse += err * err
         v = v_new
@@ -338,7 +344,7 @@ def _cycle_group(params, w, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes,
     inv_dw = np.empty(n)
     who = np.arange(n)  # the design in each lane
     for l in range(W):  # lanes past the designs compute a copy of the last, unused
-        K._load(S, l, params[min(l, n - 1)], kind, grade, v0, soc_pts, ocv_pts, ocv_k)
+        K._load(S, l, params[min(l, n - 1)], kind, grade, v0, dt, soc_pts, ocv_pts, ocv_k)
     for l in range(n):
         S[Q.seg_j + l] = ocv_segment(S[Q.soc + l], soc_pts, 0)
         S[Q.w + l], S[Q.soc_lo + l], S[Q.soc_hi + l] = w[l], 1.0, 0.0
@@ -426,7 +432,7 @@ def _hand_over(p, v0, nodes, w, act, state_a, state_b, q, soc, p_peak, acc, star
     k = act[q]
     st = state_a[:, k] + w * (state_b[:, k] - state_a[:, k])
     start[H.step], start[H.v] = k, nodes[0, q] + w * nodes[1, q]
-    start[H.integ], start[H.e_prev] = st[N_INTEG], st[N_EPREV]
+    start[H.integ] = st[N_INTEG]
     start[H.p_peak], start[H.max_err], start[H.sse] = p_peak, st[N_MAXERR], st[N_SSE]
     start[H.n_err], start[H.v_max_reached] = k, st[N_VMAX]
     for i in range(len(FLOWS)):
@@ -461,7 +467,7 @@ def cycle_batch(params, kind, ref, dt, grade, v0, soc_pts, ocv_pts, m_a, m_b, ta
     speed = np.empty((2, n_steps + 1))
     accel = np.empty((2, n_steps))
     stats = np.empty((2, 5))
-    state = np.empty((2, 5, n_steps))
+    state = np.empty((2, 4, n_steps))
     for node, m_node in enumerate((m_a, m_b)):
         pid_trajectory(params[0], ref, dt, grade, v0, m_node, speed[node], accel[node],
                        stats[node], state[node])

@@ -11,13 +11,14 @@ design, or one creeping towards its top speed at its drive envelope, in closed f
 `_creep`), sub-stepping a step that nears the drive envelope's zero speed (`_substeps`) and
 recording traces.
 
-Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand, the drive
+Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand (the
+step's mean, from the loop's exact step, `controller.tracking_step`), the drive
 envelope at the step's end speed (linearised along its secant, `envelope_at_end_nm`), the torque
 and force split, the speed update, then the electrical
 side at the step's mean speed, so that every energy flow is accounted for exactly
 (`step_flows_w`). A step at standstill with nothing demanded changes
 nothing; when every design of a group is in such a step on a zero reference, the group jumps to
-the next non-zero reference sample (exact: the skipped steps would add zeros).
+the step before the next non-zero reference sample (exact: the skipped steps would add zeros).
 
 A design may also be taken on at a later step from a given state (a `START` row: the fast path
 hands over a design there, `fast.py`). Such designs run sorted by that step, in groups whose
@@ -39,12 +40,15 @@ from evpipe.components.battery import (
     soc_after,
 )
 from evpipe.components.controller import (
+    TrackingConsts,
     braking_saturated,
-    demand_mps2,
     drive_saturated,
     integrated,
     inv_fade_speed,
+    loop_input,
     regen_fade,
+    tracking_consts,
+    tracking_step,
 )
 from evpipe.components.motor import (
     MotorConsts,
@@ -111,9 +115,10 @@ W = 16  # designs per group
 LANE_VARS = (
     GearConsts._fields + MotorConsts._fields[1:] + PackConsts._fields
     + ("m_eff", "inv_m_eff", "f_static", "roll_n", "grade_n", "aero_k", "eta_inv",
-       "inv_eta_inv", "mod_max", "b_visc", "kp", "ki", "kd", "brake_max", "inv_fade", "ns",
-       "aux", "a_trac")
-    + ("v", "soc", "integ", "e_prev", "calm", "live", "code", "step", "seg_lo", "seg_hi",
+       "inv_eta_inv", "mod_max", "b_visc", "brake_max", "inv_fade", "ns", "aux", "a_trac")
+    + tuple("pid_" + f for f in TrackingConsts._fields)  # a step's, then a sub-step's
+    + tuple("pid_sub_" + f for f in TrackingConsts._fields)
+    + ("v", "soc", "integ", "calm", "live", "code", "step", "seg_lo", "seg_hi",
        "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc", "v_prev",
        "t_env_prev", "secant_dt", "secant_dv", "creep")
     + FLOWS + ("max_err", "sse", "n_err", "p_peak", "v_max_reached")
@@ -125,7 +130,7 @@ L = layout("L", LANE_VARS, stride=W, module=__name__)
 FLOWS_AT = int(L[FLOWS[0]])  # where the flows start
 #: A design's state at a later step, from which the forward kernel takes it on (the fast path
 #: hands over a design there): the step, then the lane variables of these names.
-START = ("step", "v", "integ", "e_prev", "soc", "p_peak", "max_err", "sse", "n_err",
+START = ("step", "v", "integ", "soc", "p_peak", "max_err", "sse", "n_err",
          "v_max_reached") + FLOWS
 H = layout("H", START, module=__name__)
 START_AT = tuple(int(L[name]) for name in START)  # their offsets in S
@@ -153,6 +158,14 @@ def _lane_pack(S, l):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _lane_tracking(S, l, sub):
+    """Lane l's `TrackingConsts` for a step, or a sub-step of `_substeps` (sub)."""
+    at = L.pid_sub_e_e - L.pid_e_e if sub else 0
+    return TrackingConsts(S[L.pid_e_e + at + l], S[L.pid_e_i + at + l], S[L.pid_e_u + at + l],
+                          S[L.pid_i_e + at + l], S[L.pid_i_i + at + l], S[L.pid_i_u + at + l])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _lane_ocv(S, l, soc):
     """Pack OCV of lane l at soc, on the lane's present table segment."""
     return segment_ocv_v(soc, S[L.ns + l], S[L.seg_slope + l], S[L.seg_pt + l],
@@ -160,7 +173,7 @@ def _lane_ocv(S, l, soc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
+def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv_dt, steady_from, n,
              chunks, tabs, tabled, frac):
     """One step of every live lane (the vectorised loop); count live, inert and off lanes.
 
@@ -189,9 +202,10 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         kl = S[L.step + l]
         tail = kl >= steady_from
         err_ref = ref_tail if tail else ref_k
+        rise = 0.0 if tail else ref_next - ref_k  # the reference's rise over the (sub-)step
         m, pc, gc = _lane_motor(S, l, kind), _lane_pack(S, l), _lane_gear(S, l)
         eta_inv, inv_eta_inv = S[L.eta_inv + l], S[L.inv_eta_inv + l]
-        v, soc, integ, e_prev = S[L.v + l], S[L.soc + l], S[L.integ + l], S[L.e_prev + l]
+        v, soc, integ = S[L.v + l], S[L.soc + l], S[L.integ + l]
         aux = S[L.aux + l]
         voc = _lane_ocv(S, l, soc)
         err = err_ref - v
@@ -203,12 +217,14 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         if full_demand:
             t_em = t_drive
             f_fb = 0.0
-            frozen = True
+            frozen = saturated = True
             pushing = False
+            integ_end = integ
         else:
             brake_max = S[L.brake_max + l]
-            a_cmd = demand_mps2(S[L.kp + l], S[L.ki + l], S[L.kd + l], brake_max, err, integ,
-                                e_prev, inv_h1)
+            u = loop_input(rise, inv_h1, f_res, S[L.inv_m_eff + l], v)
+            a_cmd, integ_end = tracking_step(_lane_tracking(S, l, frac != 1.0), err, integ, u,
+                                             inv_h1, brake_max)
             f_dem = S[L.m_eff + l] * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + drag_nm
             t_regen = regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux, tabled) \
@@ -217,10 +233,10 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
             pushing = drive_saturated(t_req, t_drive, err)
             saturated = pushing or braking_saturated(a_cmd, brake_max, err)
             f_fb = min(f_dem - wheel_force_n(gc, t_em - drag_nm), 0.0)
-            integ = integrated(integ, err, h1, saturated)
             frozen = saturated or abs(err) <= STEADY_ERR
         f_motor = wheel_force_n(gc, t_em - drag_nm)
         v_new = speed_after_mps(v, h1, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
+        integ = integrated(integ, integ_end, saturated, v_new == 0.0, err, rise, h1)
         wm_mid = gc.k_g * (0.5 * (v + v_new))
         p_motor, p_term, eta_b, inv_eta_b, current = electric_draw(
             m, pc, tabs, eta_inv, inv_eta_inv, aux, t_em, wm_mid, voc, tabled)
@@ -293,7 +309,6 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         S[L.t_env_prev + l] = t_env if ok else t_env_prev0
         S[L.secant_dt + l] = d_t if ok else secant_dt0
         S[L.secant_dv + l] = d_v if ok else secant_dv0
-        S[L.e_prev + l] = err if ok else e_prev
         S[L.calm + l] = calm if ok else calm0
         S[L.creep + l] = creep if live else S[L.creep + l]
         S[L.voc + l] = voc if live else voc0
@@ -310,14 +325,13 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, stead
         n_live += not done
         n_off += defer or (ok and not S[L.seg_lo + l] <= soc_new < S[L.seg_hi + l])
         n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
-                                         and e_prev == 0.0 and steps == 1.0 and kl == k
-                                         and aux == 0.0)
+                                         and steps == 1.0 and kl == k and aux == 0.0)
     return n_live, n_inert, n_off
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                   tabs, tabled):
+def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                   steady_from, n, tabs, tabled):
     """`_advance` of lanes 0..nl-1, vectorised; settled lanes and lanes nearing the envelope's
     zero speed are deferred (not committed).
 
@@ -326,20 +340,20 @@ def _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, ste
     """
     if tabled:
         if full_demand:
-            return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                            False, tabs, True, 1.0)
-        return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                        False, tabs, True, 1.0)
+            return _advance(S, 0, nl, kind, True, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                            steady_from, n, False, tabs, True, 1.0)
+        return _advance(S, 0, nl, kind, False, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                        steady_from, n, False, tabs, True, 1.0)
     if full_demand:
-        return _advance(S, 0, nl, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                        False, tabs, False, 1.0)
-    return _advance(S, 0, nl, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, False,
-                    tabs, False, 1.0)
+        return _advance(S, 0, nl, kind, True, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                        steady_from, n, False, tabs, False, 1.0)
+    return _advance(S, 0, nl, kind, False, k, ref_k, ref_next, ref_tail, dt, inv_dt, steady_from,
+                    n, False, tabs, False, 1.0)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, tabs,
-                 frac):
+def _advance_one(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv_dt, steady_from,
+                 n, tabs, frac):
     """`_advance` of lane l alone over frac of a step, with the closed-form advance of a settled
     state (frac 1).
 
@@ -347,30 +361,31 @@ def _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady
     factors of exactly 1), so one copy per demand mode serves every batch.
     """
     if full_demand:
-        return _advance(S, l, l + 1, kind, True, k, ref_k, ref_tail, dt, inv_dt, steady_from,
-                        n, True, tabs, True, frac)
-    return _advance(S, l, l + 1, kind, False, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                    True, tabs, True, frac)
+        return _advance(S, l, l + 1, kind, True, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                        steady_from, n, True, tabs, True, frac)
+    return _advance(S, l, l + 1, kind, False, k, ref_k, ref_next, ref_tail, dt, inv_dt,
+                    steady_from, n, True, tabs, True, frac)
 
 
 @njit(cache=True, error_model="numpy")
-def _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n, tabs, soc_pts,
-              ocv_pts, ocv_k):
+def _substeps(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, steady_from, n, tabs,
+              soc_pts, ocv_pts, ocv_k):
     """Lane l's step in SUBSTEPS equal sub-steps: a step on the drive envelope that nears its
-    zero speed resolves the fall there as a step of dt / SUBSTEPS would (the trace keeps the
-    step's start)."""
+    zero speed resolves the fall there as a step of dt / SUBSTEPS would, on the reference
+    interpolated over the step (the trace keeps the step's start)."""
     frac, inv_dt = 1.0 / SUBSTEPS, 1.0 / dt
-    _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n, tabs,
-                 frac)  # (a deferred lane is on its OCV segment)
+    rise = (ref_next - ref_k) * frac
+    _advance_one(S, l, kind, full_demand, k, ref_k, ref_k + rise, ref_tail, dt, inv_dt,
+                 steady_from, n, tabs, frac)  # (a deferred lane is on its OCV segment)
     tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
           S[L.tr_wm + l])
-    for _ in range(SUBSTEPS - 1):
+    for j in range(1, SUBSTEPS):
         if S[L.live + l] == 0.0:
             break
         if not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
             _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
-        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, inv_dt, steady_from, n,
-                     tabs, frac)
+        _advance_one(S, l, kind, full_demand, k, ref_k + j * rise, ref_k + (j + 1) * rise,
+                     ref_tail, dt, inv_dt, steady_from, n, tabs, frac)
     S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l], \
         S[L.tr_wm + l] = tr
 
@@ -494,8 +509,10 @@ def _creep(S, l, kind, n, dt, ref_tail, tabs):
     v_peak = v0 + u_peak
     err_peak = ref_tail - v_peak
     t_env, drag_peak, _, _ = _on_envelope(S, l, m, pc, gc, tabs, v_peak, voc_t)
-    a_cmd = demand_mps2(S[L.kp + l], S[L.ki + l], S[L.kd + l], S[L.brake_max + l], err_peak,
-                        S[L.integ + l], err_peak, 1.0 / dt)
+    f_res_peak = road_load_n(v_peak, S[L.f_static + l], S[L.aero_k + l])
+    a_cmd, _ = tracking_step(_lane_tracking(S, l, False), err_peak, S[L.integ + l],
+                             loop_input(0.0, 1.0 / dt, f_res_peak, S[L.inv_m_eff + l], v_peak),
+                             1.0 / dt, S[L.brake_max + l])
     if not drive_saturated(shaft_torque_nm(gc, m_eff * a_cmd) + drag_peak, t_env, err_peak):
         return False
     # The accounts at the time-mean speed and the mid OCV, with the motor force that carries the
@@ -529,7 +546,7 @@ def _creep(S, l, kind, n, dt, ref_tail, tabs):
     S[L.sse + l] += (ref_tail - v_mean) ** 2 * steps
     S[L.n_err + l] += steps
     S[L.v_max_reached + l] = max(S[L.v_max_reached + l], v_peak)
-    S[L.v + l], S[L.soc + l], S[L.e_prev + l] = v_t, soc_t, ref_tail - v_t
+    S[L.v + l], S[L.soc + l] = v_t, soc_t
     S[L.v_prev + l], S[L.t_env_prev + l] = math.nan, math.nan  # the secant carries on
     S[L.voc + l] = _lane_ocv(S, l, soc_t)
     S[L.step + l] = kl + steps
@@ -557,7 +574,7 @@ def _set_segment(S, l, soc_pts, ocv_pts, ocv_k):
 
 
 @njit(cache=True, error_model="numpy")
-def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
+def _load(S, l, p, kind, grade, v0, dt, soc_pts, ocv_pts, ocv_k):
     """Fill lane l from the parameter row p."""
     gc, m, pc = gear_of(p), motor_of(p, kind), pack_of(p)
     S[L.k_g + l], S[L.kge + l], S[L.kg_per_eta + l] = gc.k_g, gc.kge, gc.kg_per_eta
@@ -580,8 +597,11 @@ def _load(S, l, p, kind, grade, v0, soc_pts, ocv_pts, ocv_k):
     S[L.eta_inv + l], S[L.inv_eta_inv + l] = eta_inv, 1.0 / eta_inv
     S[L.mod_max + l], S[L.b_visc + l] = p[P.inverter_modulation_max], viscous_of(p, kind)
     S[L.aux + l], S[L.a_trac + l] = p[P.vehicle_aux_power_w], p[P.vehicle_traction_accel_max_mps2]
-    S[L.kp + l], S[L.ki + l], S[L.kd + l] = (
-        p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd])
+    kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
+    for at, h in ((0, dt), (L.pid_sub_e_e - L.pid_e_e, dt / SUBSTEPS)):
+        tc = tracking_consts(kp, ki, kd, h)
+        S[L.pid_e_e + at + l], S[L.pid_e_i + at + l], S[L.pid_e_u + at + l] = tc.e_e, tc.e_i, tc.e_u
+        S[L.pid_i_e + at + l], S[L.pid_i_i + at + l], S[L.pid_i_u + at + l] = tc.i_e, tc.i_i, tc.i_u
     S[L.brake_max + l] = p[P.controller_brake_decel_max_mps2]
     S[L.inv_fade + l] = inv_fade_speed(p[P.controller_regen_min_speed_mps])
     S[L.ns + l] = p[P.battery_n_series]
@@ -665,7 +685,7 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
     nl = params.shape[0]
     S = np.zeros(len(LANE_VARS) * W)
     for l in range(nl):
-        _load(S, l, params[l], kind, grade, v0, soc_pts, ocv_pts, ocv_k)
+        _load(S, l, params[l], kind, grade, v0, dt, soc_pts, ocv_pts, ocv_k)
     n = ref.shape[0] - 1
     want_trace = trace.shape[0] > 0
     if want_trace:
@@ -679,20 +699,21 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
     while k < n:
         if k == wake:
             wake = _wake(S, nl, start, k)
-        ref_k = ref[k]
-        n_live, n_inert, n_off = _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_tail,
-                                                dt, 1.0 / dt, steady_from, n, tabs, tabled)
+        ref_k, ref_next = ref[k], ref[k + 1]
+        n_live, n_inert, n_off = _advance_lanes(S, nl, kind, full_demand, k, ref_k, ref_next,
+                                                ref_tail, dt, 1.0 / dt, steady_from, n, tabs,
+                                                tabled)
         if n_off:
             for l in range(nl):
                 if S[L.live + l] > 0.0 and S[L.cliff + l] > 0.0:  # deferred: nearing zero torque
-                    _substeps(S, l, kind, full_demand, k, ref_k, ref_tail, dt, steady_from, n,
-                              tabs, soc_pts, ocv_pts, ocv_k)
+                    _substeps(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt,
+                              steady_from, n, tabs, soc_pts, ocv_pts, ocv_k)
                 elif S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled or creeping
                     if S[L.jump + l] > 0.0 and not _creep(S, l, kind, n, dt, ref_tail, tabs):
                         S[L.creep + l] = -CREEP_BACKOFF
                     if S[L.did + l] == 0.0:
-                        _advance_one(S, l, kind, full_demand, k, ref_k, ref_tail, dt, 1.0 / dt,
-                                     steady_from, n, tabs, 1.0)
+                        _advance_one(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt,
+                                     1.0 / dt, steady_from, n, tabs, 1.0)
                 if S[L.live + l] > 0.0 and not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
                     _set_segment(S, l, soc_pts, ocv_pts, ocv_k)
             n_live = 0
@@ -733,13 +754,15 @@ def _skip_idle(S, nl, k, k_next, dt, full_demand):
     return k_next
 
 
-def next_nonzero(ref: np.ndarray) -> np.ndarray:
-    """nxt[k]: the first step after k whose reference is non-zero (len(ref) - 1 if none)."""
+def next_busy(ref: np.ndarray) -> np.ndarray:
+    """nxt[k]: the first step after k whose reference, or the next one, is non-zero (a step
+    rises towards the next sample, so the one before a non-zero sample is not idle); len(ref)
+    - 1 if none."""
     n = len(ref) - 1
-    nonzero = np.flatnonzero(ref[1:n] != 0.0) + 1
-    pos = np.searchsorted(nonzero, np.arange(n), side="right")
-    return np.where(pos < len(nonzero), nonzero[np.minimum(pos, len(nonzero) - 1)], n) \
-        if len(nonzero) else np.full(n, n, dtype=np.int64)
+    busy = np.flatnonzero((ref[1:n] != 0.0) | (ref[2:n + 1] != 0.0)) + 1
+    pos = np.searchsorted(busy, np.arange(n), side="right")
+    return np.where(pos < len(busy), busy[np.minimum(pos, len(busy) - 1)], n) \
+        if len(busy) else np.full(n, n, dtype=np.int64)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -797,7 +820,7 @@ def simulate_batch(params, kind, ref, dt, grade, v0, full_demand, soc_pts, ocv_p
     else:
         params, start = params[order], np.ascontiguousarray(start[order], dtype=np.float64)
         bounds = group_bounds(len(params), start[:, H.step])
-    out, codes, traces = _simulate_groups(params, kind, ref, next_nonzero(ref).astype(np.int64),
+    out, codes, traces = _simulate_groups(params, kind, ref, next_busy(ref).astype(np.int64),
                                           dt, grade, v0, full_demand, soc_pts, ocv_pts, n_trace,
                                           stride, steady_from, tabs, bool(tabled), bounds, start)
     if order is None:

@@ -7,7 +7,7 @@
 output: paper_calibrated
 conf_dir: null          # null: the project's conf/ directory
 max_evaluations: 120    # least-squares function evaluations (each one batch of all design points)
-diff_step: 0.001        # finite-difference step, as a fraction of each parameter's bound range
+diff_step: 0.01         # finite-difference step, as a fraction of each parameter's bound range
 parameters:             # start: null takes the value of the composed config
   - {path: motor.torque_max_nm, low: 80.0, high: 250.0}         # Cmax sets V10
   - {path: motor.speed_max_rad_s, low: 500.0, high: 1000.0}     # wmax sets Vmax = wmax rw / Rg
