@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -221,6 +224,40 @@ def test_a_car_that_follows_its_demand_drives_the_same_speed_at_any_step():
               for dt in (0.1, 0.01)]
     assert len(speeds[0]) == len(speeds[1]) == 1180
     assert np.abs(speeds[0] - speeds[1]).max() < 0.01
+
+
+def test_a_step_into_the_current_limit_draws_what_the_limit_allows():
+    """At the corner from the torque limit into the pack's current limit, which no earlier step's
+    secant has seen, a step takes the envelope at its mid speed: a 79s1p car's peak power in the
+    250 s test is within 0.1 kW of its dt-0.01 s value at dt 0.1 s (measured 0.03 kW; at the
+    start's full torque the step drew 0.69 kW more than the limit allows)."""
+    tiny = {"ns": 79, "np": 1, "emf": 1.208, "rg": 10.63}
+    peaks = [_metric(_run([tiny], f"sim.dt_s={dt}", "sim.path=forward",
+                          "performance=[max_speed]"), "max_speed", "peak_power_kw")
+             for dt in (0.1, 0.01)]
+    assert abs(peaks[0] - peaks[1]) < 0.1
+
+
+def test_the_default_step_holds_the_accuracy_box_on_a_sample():
+    """`benchmarks/accuracy.py` on a smaller sample: 60 designs, half from the Table 1 box and
+    half near the feasible region, simulated with the default settings and with the converged
+    reference (forward path, dt 0.01 s) over NEDC, WLTC 3b, UDDS and both tests; every status
+    the same, every metric within its tolerance but the top speed of `max_speed`: a car whose
+    voltage limit drops its torque to zero within a fraction of a km/h overshoots that fall on
+    its first arrival (Performance, Targets), here one of 59 by 0.12 km/h."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "accuracy.py"
+    spec = importlib.util.spec_from_file_location("accuracy", path)
+    accuracy = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(accuracy)
+    table = accuracy.sample(60)
+    scenarios = f"scenario=[{','.join(accuracy.CYCLES)}]"
+    tested = evpipe.simulate(accuracy.config(scenarios), table).wide()
+    reference = evpipe.simulate(accuracy.config(scenarios, *accuracy.REFERENCE), table).wide()
+    assert accuracy.status_agreement(tested, reference) == 1.0
+    rows = {row["metric"]: row for row in accuracy.compare(tested, reference)}
+    assert rows.pop("max_speed.max_speed_kmh")["worst_diff"] < 0.3
+    worst = max(rows.values(), key=lambda row: row["worst_ratio"])
+    assert worst["worst_ratio"] <= 1.0, worst
 
 
 def test_dt_convergence():

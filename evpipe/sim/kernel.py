@@ -214,6 +214,16 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
                                    S[L.secant_dt + l], S[L.secant_dv + l])
         h1, inv_h1 = dt * frac, inv_dt / frac  # a step, or a sub-step of `_substeps`
         t_drive = envelope_at_end_nm(gc, t_env, d_t, d_v, drag_nm, f_res, h1, S[L.inv_m_eff + l])
+        # On a gentle envelope (a power or current limit, or the corner into one from the torque
+        # limit, which the secant has not seen yet) the step takes the motor's envelope at its
+        # predicted mid speed, where its electrical side is evaluated (the midpoint rule); a
+        # steep fall keeps the secant's backward Euler. The grip stays the start's: it bounds
+        # the step's speed change against the road load the step applies.
+        dv_mid = 0.5 * h1 * S[L.inv_m_eff + l] * (wheel_force_n(gc, t_drive - drag_nm) - f_res)
+        t_mid = min(_envelope(S, l, m, pc, gc, tabs, v + max(dv_mid, 0.0), voc, tabled)[3],
+                    _grip_nm(S, l, gc, f_res, drag_nm))
+        gentle = fall_unseen(gc, t_mid - t_env, dv_mid, h1, S[L.inv_m_eff + l])  # (no branch)
+        t_drive = t_mid if dv_mid > 0.0 and gentle else t_drive
         if full_demand:
             t_em = t_drive
             f_fb = 0.0
@@ -399,8 +409,14 @@ def _envelope(S, l, m, pc, gc, tabs, v, voc, tabled):
     f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
     t_env = min(drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
                          tabled),
-                traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm))
+                _grip_nm(S, l, gc, f_res, drag_nm))
     return wm, drag_nm, f_res, t_env
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _grip_nm(S, l, gc, f_res, drag_nm):
+    """Lane l's motor torque at the grip limit against road load f_res [N.m]."""
+    return traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
