@@ -8,7 +8,7 @@ from evpipe._source import configure_numba  # noqa: E402  (before any kernel is 
 configure_numba()
 
 #: The public API by the module that defines it, imported on first use: `import evpipe` stays
-#: light for what needs none of it (the report's figure helper, command-line help).
+#: light for what needs none of it (the report's figure code, command-line help).
 _API = {"SimResult": "evpipe.sim.api", "Simulation": "evpipe.sim.api",
         "load_config": "evpipe.config", "model_hash": "evpipe.sim.api",
         "simulate": "evpipe.sim.api", "validate": "evpipe.sim.api"}

@@ -147,17 +147,38 @@ def _figure_bytes(out: Path) -> dict[str, bytes]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("helper", ["one core", "busy machine", "helper fails"])
+@pytest.mark.parametrize("helper", ["one core", "no fork", "helper fails"])
 def test_figures_are_the_same_without_the_helper_process(study, tmp_path, monkeypatch, helper):
     store, _, run_id, _, index = study
     if helper == "one core":
         monkeypatch.setattr(render, "_cores", lambda: 1)
-    elif helper == "busy machine":  # the helper is started, then stopped before it draws
-        monkeypatch.setattr(render, "others_cores", lambda h: 2.0)
-    else:  # the helper exits with an error at once: this process draws its figures
-        monkeypatch.setattr(render.sys, "executable", "false")
+    elif helper == "no fork":  # macOS, Windows
+        monkeypatch.setattr(render.sys, "platform", "darwin")
+    else:  # the helper claims the first figure and dies: this process draws it afterwards
+        _failing_helper(monkeypatch, lambda out, jobs, queue: render._claim(queue, 0))
     again = write_report(store, run_id, tmp_path / "again", svg=True)
     assert _figure_bytes(again.parent) == _figure_bytes(index.parent)
+
+
+def _failing_helper(monkeypatch, work) -> None:
+    """The helper does `work(out_dir, jobs, queue)`, then fails; this process starts on the
+    jobs once it has failed, so that the helper's claims come first."""
+    fork = render._fork
+
+    def helper(out_dir, jobs, queue, svg):
+        work(out_dir, jobs, queue)
+        (queue / "error").write_text("Traceback ...\nRuntimeError: stopped")
+        os._exit(1)
+
+    def fork_and_wait(out_dir, jobs, queue, svg):
+        pid = fork(out_dir, jobs, queue, svg)
+        deadline = time.monotonic() + 30
+        while not (queue / "error").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return pid
+
+    monkeypatch.setattr(render, "_helper", helper)
+    monkeypatch.setattr(render, "_fork", fork_and_wait)
 
 
 def tables(md: str) -> list[str]:
@@ -230,46 +251,56 @@ def test_non_dominated():
     assert non_dominated(f).tolist() == [True, True, True, False, False, True]
 
 
-def test_each_figure_is_drawn_once_and_what_a_failed_helper_claimed_is_drawn_here(
-        tmp_path, monkeypatch):
-    """Both processes take the jobs longest first, each job by an exclusive claim; a helper
-    that fails leaves its unfinished claims to this process."""
+def _drawing_jobs(tmp_path, monkeypatch) -> list:
+    """Four jobs whose drawing appends "<pid> <name>" to tmp_path/drawn (from either process)
+    and takes 0.3 s, so that the helper starts before this process has claimed every job."""
     from evpipe.report import figures
 
-    drawn = []
-    monkeypatch.setattr(render, "draw", lambda out, name, make, args, svg=False:
-                        drawn.append(name))
-    jobs = [("convergence", figures.convergence, ()), ("parallel", figures.parallel, ()),
+    def draw(out, name, make, args, svg=False):
+        with open(tmp_path / "drawn", "a") as f:
+            f.write(f"{os.getpid()} {name}\n")
+        time.sleep(0.3)
+
+    monkeypatch.setattr(render, "draw", draw)
+    return [("convergence", figures.convergence, ()), ("parallel", figures.parallel, ()),
             ("front_matrix", figures.scatter_matrix, ()), ("traces", figures.traces, ())]
+
+
+def _drawn(tmp_path) -> list[tuple[bool, str]]:
+    """(drawn by this process, name) per drawing, in order."""
+    rows = [line.split() for line in (tmp_path / "drawn").read_text().splitlines()]
+    return [(int(pid) == os.getpid(), name) for pid, name in rows]
+
+
+@pytest.mark.skipif(not render._can_fork(), reason="the helper forks on Linux with 2+ cores")
+def test_each_figure_is_drawn_once_by_one_of_the_two_processes(tmp_path, monkeypatch):
+    jobs = _drawing_jobs(tmp_path, monkeypatch)
+    assert [j[0] for j in render.longest_first(jobs)] == [
+        "front_matrix", "traces", "parallel", "convergence"]
+    render.draw_all(tmp_path, jobs)
+    drawn = _drawn(tmp_path)
+    assert sorted(name for _, name in drawn) == sorted(j[0] for j in jobs)
+    assert {here for here, _ in drawn} == {True, False}  # the helper drew some of them
+
+
+@pytest.mark.skipif(not render._can_fork(), reason="the helper forks on Linux with 2+ cores")
+def test_what_a_failed_helper_claimed_is_drawn_here(tmp_path, monkeypatch, caplog):
+    """The helper claims the first two jobs, finishes the first, then fails."""
+    jobs = _drawing_jobs(tmp_path, monkeypatch)
     order = [j[0] for j in render.longest_first(jobs)]
-    assert order == ["traces", "front_matrix", "parallel", "convergence"]
-    # the helper claimed the first two, finished the first, then failed
-    for name in ("claim-0", "done-0", "claim-1"):
-        (tmp_path / name).touch()
-    with open(tmp_path / "stderr", "wb") as stderr:  # where a real helper writes it
-        failing = subprocess.Popen(
-            [sys.executable, "-c", "import sys; sys.stdin.read(); sys.exit('stopped')"],
-            stdin=subprocess.PIPE, stderr=stderr)
-    render.draw_all(tmp_path, jobs, render.Helper(failing, tmp_path))
-    assert drawn == ["parallel", "convergence", "front_matrix"]
-    assert failing.returncode == 1
 
+    def work(out, jobs, queue):
+        render._claim(queue, 0)
+        render.draw(out, *jobs[0])
+        (queue / "done-0").touch()
+        render._claim(queue, 1)
 
-def test_the_cores_others_kept_busy_come_from_two_cpu_readings(monkeypatch):
-    """(machine busy s, this report's CPU s, time s): what the machine did beyond the report."""
-    busy, ours, at = render._cpu_reading(os.getpid())  # this process counted twice: >= its CPU
-    assert busy > 0 and ours >= time.process_time() and abs(at - time.monotonic()) < 1
-    helper = render.Helper(process=type("P", (), {"pid": 1})(), tmp=Path("."),
-                           started=(10.0, 1.0, 100.0))
-    readings = {"now": (11.5, 1.5, 101.0)}
-    monkeypatch.setattr(render, "_cpu_reading", lambda pid: readings["now"])
-    assert render.others_cores(helper) == pytest.approx(1.0)
-    readings["now"] = (10.2, 1.2, 101.0)  # the report alone kept the machine busy
-    assert render.others_cores(helper) == 0.0
-    readings["now"] = (10.1, 1.0, 100.05)  # too short to tell
-    assert render.others_cores(helper) == 0.0
-    readings["now"] = None  # no /proc
-    assert render.others_cores(helper) == 0.0
+    _failing_helper(monkeypatch, work)
+    with caplog.at_level("INFO", logger=render.__name__):
+        render.draw_all(tmp_path, jobs)
+    assert _drawn(tmp_path) == [(False, order[0]), (True, order[2]), (True, order[3]),
+                                (True, order[1])]
+    assert "figure helper failed (RuntimeError: stopped)" in caplog.text
 
 
 def test_reports_and_studies_freeze_the_heap_only_while_they_run():
@@ -298,9 +329,9 @@ def test_below_reference_names_every_test_a_design_missed():
     assert below_reference(wide, []).tolist() == ["", "", ""]
 
 
-def test_the_figure_helper_imports_only_what_draws():
-    """The helper is a fresh interpreter: importing it must not pull in the simulator, numba or
-    the database (their imports were most of its start-up), and the public API stays reachable."""
+def test_the_report_modules_import_only_what_draws():
+    """Importing the figure code must not pull in the simulator, numba or the database (the
+    public API is imported on first use), and the public API stays reachable."""
     code = ("import sys, evpipe.report.render; heavy = ['numba', 'sqlalchemy', 'duckdb', "
             "'evpipe.sim.api', 'evpipe.report.write']; "
             "print([m for m in heavy if m in sys.modules])")
@@ -407,3 +438,35 @@ def test_cli_help(capsys):
         main(["--help"])
     assert done.value.code == 0
     assert capsys.readouterr().out.startswith("`evpipe-report run=<run_id|latest>")
+
+
+def test_the_report_canvas_and_its_tick_locator_draw_matplotlibs_pixels():
+    """`agg.Canvas` draws text with less Python per glyph and `figures.ViewTicks` makes no tick
+    outside the view: the pixels are matplotlib's own (text rotated, mathtext and unicode too)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    from evpipe.report import agg, figures
+
+    def draw(canvas, locator):
+        fig = Figure(figsize=(4, 3), dpi=110)
+        canvas(fig)
+        ax = fig.subplots()
+        ax.plot([0.13, 0.97], [2.1, 7.9])
+        ax.xaxis.set_major_locator(locator(5))
+        ax.yaxis.set_major_locator(locator(5))
+        ax.set(xlabel="motor torque (N·m)", ylabel="SoC (–)", title=r"$\eta_{motor}$ = 0.93")
+        ax.annotate("design 12", (0.5, 5.0), rotation=30)
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba()).copy(), fig.canvas.renderer, ax
+
+    ours, renderer, ax = draw(agg.Canvas, figures.ViewTicks)
+    theirs, _, stock = draw(FigureCanvasAgg, MaxNLocator)
+    assert np.array_equal(ours, theirs)
+    if hasattr(RendererAgg, "_draw_text_glyphs_and_boxes"):
+        assert isinstance(renderer, agg.Renderer)
+    low, high = ax.get_xlim()
+    kept = ax.xaxis.get_major_locator()()
+    made = stock.xaxis.get_major_locator()()
+    assert ((kept >= low) & (kept <= high)).all() and len(kept) < len(made)

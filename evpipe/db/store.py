@@ -535,11 +535,9 @@ class Store:
         m = s.metrics
         columns = (m.c.design_id, (m.c.scenario + "." + m.c.metric).label("column"),
                    m.c.value) if wide else (m,)
-        query = (
-            sa.select(*columns)
-            .join(s.designs, s.designs.c.design_id == m.c.design_id)
-            .order_by(m.c.design_id, m.c.scenario, m.c.metric)
-        )
+        query = sa.select(*columns).join(s.designs, s.designs.c.design_id == m.c.design_id)
+        if not wide:  # the wide table places each value by its design and column: any order
+            query = query.order_by(m.c.design_id, m.c.scenario, m.c.metric)
         ids_query = sa.select(s.designs.c.design_id).order_by(s.designs.c.design_id)
         if run_id is not None:
             query = query.where(s.designs.c.run_id == run_id)

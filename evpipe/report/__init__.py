@@ -3,7 +3,8 @@
 `select_and_trace(cfg, store, run_id)` runs at the end of a study (it simulates the picks);
 `write_report(store, run_id)` needs only the database and writes
 `reports/<experiment>/<run_id>/{index.html, report.md, *.png, *.svg}`. Both are imported on
-first use, so the figure helper (`evpipe.report.render`) imports only what draws.
+first use, so importing the figure code (`evpipe.report.figures`) pulls in neither the simulator
+nor the database.
 """
 
 from evpipe._lazy import lazy_names

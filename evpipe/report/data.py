@@ -113,7 +113,9 @@ def load_wide(store, run_id: str, design_ids: list[int] | None = None
     """All designs of a run (or those of `design_ids`) with params expanded and
     `<scenario>.<metric>` columns; variables."""
     designs = store.designs(run_id, design_ids=design_ids)
-    params = [json.loads(p or "{}") for p in designs["params_json"]]
+    texts = [p or "{}" for p in designs["params_json"]]
+    parsed = {text: json.loads(text) for text in set(texts)}  # a study's designs share a few
+    params = [parsed[text] for text in texts]
     extras = sorted({k for p in params for k in p})
     for key in extras:
         designs[key] = [float(p[key]) if key in p else np.nan for p in params]

@@ -12,12 +12,12 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from evpipe.report.agg import Canvas
 from evpipe.report.labels import (
     BELOW_COLOUR,
     FEASIBLE_COLOUR,
@@ -32,7 +32,7 @@ STYLE = {"font.size": 9, "axes.grid": True, "grid.alpha": 0.3, "axes.titlesize":
 
 def new_figure(width_in: float, height_in: float, layout: str | None = "constrained") -> Figure:
     fig = Figure(figsize=(width_in, height_in), layout=layout)
-    FigureCanvasAgg(fig)
+    Canvas(fig)
     return fig
 
 
@@ -190,10 +190,21 @@ def scatter_matrix(wide, keys: Sequence[str], picks, colours) -> Figure:
     return fig
 
 
+class ViewTicks(MaxNLocator):
+    """`MaxNLocator` without the locations outside the view: matplotlib makes a tick (two lines,
+    a grid line and two labels) for every location and draws only those inside."""
+
+    def __call__(self):
+        locs = super().__call__()
+        low, high = sorted(self.axis.get_view_interval())
+        slack = 1e-9 * (high - low)
+        return locs[(locs >= low - slack) & (locs <= high + slack)]
+
+
 def _few_ticks(ax, n: int = 5) -> None:
     """At most `n` intervals per axis: fewer tick objects to make and draw."""
-    ax.xaxis.set_major_locator(MaxNLocator(n))
-    ax.yaxis.set_major_locator(MaxNLocator(n))
+    ax.xaxis.set_major_locator(ViewTicks(n))
+    ax.yaxis.set_major_locator(ViewTicks(n))
 
 
 def _histogram(ax, values: np.ndarray) -> None:

@@ -1,35 +1,36 @@
-"""Draw and save a report's figures, some of them in a helper process at the same time.
+"""Draw and save a report's figures, some of them in a forked helper process at the same time.
 
 matplotlib draws in Python on one core and the figures of a report are independent, so on a
-machine with a second core a helper process draws figures meanwhile. The helper is a fresh
-interpreter (`python -m evpipe.report.render`), started before the report reads the database so
-that its imports overlap with that; it then reads the path of a pickle of the jobs on stdin. It
-inherits no thread of the study and no open database, and it does not re-run the caller's
-script. Both processes take the jobs in one order, longest first (`DRAW_COST`), each job by
-whoever claims it first (a file created exclusively), so neither waits for the other however
-long each figure takes on the machine. Whatever the helper claimed and did not finish (it
-failed) is drawn here afterwards, so the files are the same either way.
+machine with a second core a copy of this process draws figures meanwhile. `draw_all` forks
+once it holds the jobs: the helper has matplotlib imported and the data in memory from its
+first instant (a fresh interpreter spent 0.6-0.8 s, and as much CPU, importing matplotlib and
+pandas before it could draw), and the objects frozen by `evpipe.heap.frozen` stay shared,
+untouched by its collections. Both processes take the jobs in one order, longest first
+(`DRAW_COST`), each job by whoever claims it first (a file created exclusively), so neither
+waits for the other however long each figure takes on the machine. Whatever the helper claimed
+and did not finish (it failed) is drawn here afterwards, so the files are the same either way.
 
-Where other processes keep the cores busy, two processes of this report would share what the
-scheduler gives it, about one core, and the helper's start would be lost time. So the CPU time
-the machine spends besides this report is measured while the database is read (`/proc/stat`):
-where it kept more than all cores but one and a half busy (half a core of two), the helper is
-stopped and every figure is drawn here.
+The helper runs drawing code only (matplotlib, numpy, pandas, PIL) on its one thread, never the
+simulator's thread pool or the database, and it leaves by `os._exit`: no atexit handler, no
+flush of the buffers it inherited, no database close. It forks on Linux only (macOS' system
+libraries are not safe to use after a fork, Windows has none); elsewhere, and on one core,
+every figure is drawn here. Where other processes keep the cores busy the two processes share
+what the scheduler gives the report, which costs nothing now that the helper starts in
+milliseconds.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import pickle
-import subprocess
+import signal
 import sys
 import tempfile
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass
+import traceback
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from matplotlib.figure import Figure
 
@@ -40,15 +41,11 @@ log = logging.getLogger(__name__)
 # (file stem, function drawing the figure, its arguments)
 Job = tuple[str, Callable[..., Figure], tuple]
 
-
-@dataclass
-class Helper:
-    """A started helper process, the folder its jobs and messages go through, and the CPU
-    reading (`_cpu_reading`) taken when it started."""
-
-    process: subprocess.Popen
-    tmp: Path
-    started: tuple[float, float, float] | None = None
+#: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
+#: the function that draws it; what is not listed counts as 0.5. It orders the jobs, longest
+#: first, so that the two processes finish close together.
+DRAW_COST = {"scatter_matrix": 0.55, "traces": 0.5, "parallel": 0.25, "fronts_2d": 0.25,
+             "convergence": 0.11}
 
 
 def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
@@ -57,53 +54,39 @@ def draw(out_dir: Path, name: str, make: Callable[..., Figure], args: tuple,
     save(make(*args), out_dir, name, svg)
 
 
-@contextmanager
-def helper_process() -> Iterator[Helper | None]:
-    """Start the helper (None on a single core or when it cannot start); stop it on exit."""
-    with tempfile.TemporaryDirectory(prefix="evpipe-figures-") as tmp:
-        helper = _start(Path(tmp))
-        try:
-            yield helper
-        finally:
-            if helper is not None and helper.process.poll() is None:
-                helper.process.kill()  # this process failed, or never handed jobs over
-                helper.process.wait()
-
-
-#: Drawing time of a figure as PNG in CPU seconds (measured on a 100 x 100 study's report), by
-#: the function that draws it; what is not listed counts as 0.5. It orders the jobs, longest
-#: first, so that the two processes finish close together.
-DRAW_COST = {"scatter_matrix": 0.85, "traces": 0.9, "parallel": 0.4, "fronts_2d": 0.45,
-             "convergence": 0.17}
-MIN_READING_S = 0.1  # a shorter CPU reading is a few clock ticks: too coarse to tell
-
-
 def longest_first(jobs: Sequence[Job]) -> list[Job]:
     """Jobs in the order both processes take them: by drawing time, longest first."""
     return sorted(jobs, key=lambda j: -DRAW_COST.get(j[1].__name__, 0.5))
 
 
-def draw_all(out_dir: Path, jobs: Sequence[Job], helper: Helper | None,
-             svg: bool = False) -> None:
+def draw_all(out_dir: Path, jobs: Sequence[Job], svg: bool = False) -> None:
     """Draw every job once, here and in the helper meanwhile (here what the helper failed)."""
     jobs = longest_first(jobs)
-    handed = helper is not None and _hand(helper, out_dir, jobs, svg)
-    mine = set()
-    for i, job in enumerate(jobs):
-        if not handed or _claim(helper.tmp, i):
-            draw(out_dir, *job, svg=svg)
-            mine.add(i)
-    if handed:
-        _wait(helper)
-        for i, job in enumerate(jobs):
-            if i not in mine and not (helper.tmp / f"done-{i}").exists():
-                draw(out_dir, *job, svg=svg)
+    with tempfile.TemporaryDirectory(prefix="evpipe-figures-") as tmp:
+        queue = Path(tmp)
+        pid = _fork(out_dir, jobs, queue, svg) if len(jobs) > 1 and _can_fork() else None
+        mine = set()
+        try:
+            for i, job in enumerate(jobs):
+                if pid is None or _claim(queue, i):
+                    draw(out_dir, *job, svg=svg)
+                    mine.add(i)
+        except BaseException:
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            raise
+        if pid is not None:
+            _wait(pid, queue)
+            for i, job in enumerate(jobs):
+                if i not in mine and not (queue / f"done-{i}").exists():
+                    draw(out_dir, *job, svg=svg)
 
 
-def _claim(tmp: Path, i: int) -> bool:
-    """Take job i unless the other process did: an exclusive create of claim-i in `tmp`."""
+def _claim(queue: Path, i: int) -> bool:
+    """Take job i unless the other process did: an exclusive create of claim-i in `queue`."""
     try:
-        os.close(os.open(tmp / f"claim-{i}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        os.close(os.open(queue / f"claim-{i}", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
     except FileExistsError:
         return False
     return True
@@ -113,88 +96,46 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def _start(tmp: Path) -> Helper | None:
-    if _cores() < 2 or not sys.executable:
-        return None
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+def _can_fork() -> bool:
+    return sys.platform.startswith("linux") and _cores() >= 2
+
+
+def _fork(out_dir: Path, jobs: list[Job], queue: Path, svg: bool) -> int | None:
+    """Start the helper (its pid; None when it cannot start)."""
     try:
-        with open(tmp / "stderr", "wb") as stderr:
-            process = subprocess.Popen(
-                [sys.executable, "-m", __name__], stdin=subprocess.PIPE,
-                stdout=subprocess.DEVNULL, stderr=stderr, env=env,
-            )
+        with warnings.catch_warnings():  # Python >= 3.12 warns of any fork with threads alive;
+            warnings.simplefilter("ignore", DeprecationWarning)  # the helper uses none of them
+            pid = os.fork()
     except OSError as exc:
         log.info("no figure helper (%s); drawing every figure here", exc)
         return None
-    return Helper(process, tmp, _cpu_reading(process.pid))
+    if pid == 0:
+        _helper(out_dir, jobs, queue, svg)
+    return pid
 
 
-def _cpu_reading(pid: int) -> tuple[float, float, float] | None:
-    """CPU seconds the machine spent busy (steal included), CPU seconds of this process and of
-    process `pid`, and the monotonic time; None where /proc cannot tell."""
+def _helper(out_dir: Path, jobs: list[Job], queue: Path, svg: bool) -> NoReturn:
+    """The helper: draw the jobs it claims, marking each one done (done-i) once its files are
+    written; on a failure, leave the traceback in `queue`/error."""
+    status = 1
     try:
-        ticks = [int(t) for t in Path("/proc/stat").read_text().split(None, 9)[1:9]]
-        theirs = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, ValueError, IndexError):
-        return None
-    hz = os.sysconf("SC_CLK_TCK")
-    busy = sum(ticks) - ticks[3] - ticks[4]  # user .. steal, less idle and iowait
-    ours = time.process_time() + (int(theirs[11]) + int(theirs[12])) / hz  # utime, stime
-    return busy / hz, ours, time.monotonic()
+        for i, job in enumerate(jobs):
+            if _claim(queue, i):
+                draw(out_dir, *job, svg=svg)
+                (queue / f"done-{i}").touch()
+        status = 0
+    except BaseException:
+        (queue / "error").write_text(traceback.format_exc())
+    finally:
+        os._exit(status)
 
 
-def others_cores(helper: Helper) -> float:
-    """Cores the rest of the machine kept busy since the helper started (0 if unknown or too
-    short a time to tell)."""
-    now = _cpu_reading(helper.process.pid)
-    if helper.started is None or now is None or now[2] - helper.started[2] < MIN_READING_S:
-        return 0.0
-    (busy0, ours0, t0), (busy1, ours1, t1) = helper.started, now
-    return max((busy1 - busy0) - (ours1 - ours0), 0.0) / (t1 - t0)
-
-
-def _hand(helper: Helper, out_dir: Path, jobs: Sequence[Job], svg: bool) -> bool:
-    """Give the helper the jobs; False when it is already gone, or stopped because other
-    processes keep the cores busy."""
-    busy = others_cores(helper)
-    if busy > _cores() - 1.5:
-        log.info("other processes kept %.1f of %d cores busy: drawing every figure here", busy,
-                 _cores())
-        helper.process.kill()
-        return False
-    path = helper.tmp / "jobs.pkl"
-    path.write_bytes(pickle.dumps((str(out_dir), list(jobs), svg),
-                                  protocol=pickle.HIGHEST_PROTOCOL))
-    try:
-        helper.process.stdin.write(f"{path}\n".encode())
-        helper.process.stdin.close()
-    except OSError:
-        return False
-    return True
-
-
-def _wait(helper: Helper) -> None:
+def _wait(pid: int, queue: Path) -> None:
     """Wait for the helper; log why when it failed (what it did not finish is drawn here)."""
-    if helper.process.wait() == 0:
+    _, status = os.waitpid(pid, 0)
+    if status == 0:
         return
-    lines = (helper.tmp / "stderr").read_text(errors="replace").strip().splitlines()
+    error = queue / "error"
+    lines = error.read_text(errors="replace").strip().splitlines() if error.exists() else []
     log.info("figure helper failed (%s); drawing its unfinished figures here",
-             lines[-1] if lines else f"exit status {helper.process.returncode}")
-
-
-def main() -> None:
-    """The helper: wait for the path of a jobs pickle on stdin, then draw the jobs it claims,
-    marking each one done (done-i) once its files are written."""
-    path = sys.stdin.readline().strip()
-    if not path:
-        return
-    tmp = Path(path).parent
-    out_dir, jobs, svg = pickle.loads(Path(path).read_bytes())
-    for i, job in enumerate(jobs):
-        if _claim(tmp, i):
-            draw(Path(out_dir), *job, svg=svg)
-            (tmp / f"done-{i}").touch()
-
-
-if __name__ == "__main__":
-    main()
+             lines[-1] if lines else f"wait status {status}")

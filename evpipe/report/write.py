@@ -15,7 +15,7 @@ from evpipe.report import figures, sql
 from evpipe.report.data import REFERENCE_TOLERANCE_KMH, RunData, Table, load
 from evpipe.report.document import Code, FigureRef, Heading, Para, html, markdown
 from evpipe.report.labels import rule_colours
-from evpipe.report.render import Job, draw_all, helper_process
+from evpipe.report.render import Job, draw_all
 
 log = logging.getLogger(__name__)
 OUTPUTS = ("index.html", "report.md", "*.png", "*.svg")
@@ -198,19 +198,18 @@ def write_report(store, run_id: str, out_root: Path | str = "reports",
 def _write(store, run_id: str, out_root: Path | str, out_dir: Path | str | None,
            svg: bool) -> Path:
     """`write_report` of a study's run."""
-    with helper_process() as helper:  # it starts up while the database is read
-        with store.session():  # every read in one open of the database
-            data = load(store, run_id)
-            tabs = tables(store, data)
-            analyses, analysis_jobs = analysis_report.study_sections(store, run_id)
-        out = Path(out_dir) if out_dir else report_dir(out_root, data.run["experiment"], run_id)
-        out.mkdir(parents=True, exist_ok=True)
-        for pattern in OUTPUTS:
-            for old in out.glob(pattern):
-                old.unlink()
-        figs, jobs = _figures(data)
-        trace_figs, trace_jobs = _trace_figures(data)
-        draw_all(out, jobs + trace_jobs + analysis_jobs, helper, svg)  # the helper meanwhile
+    with store.session():  # every read in one open of the database
+        data = load(store, run_id)
+        tabs = tables(store, data)
+        analyses, analysis_jobs = analysis_report.study_sections(store, run_id)
+    out = Path(out_dir) if out_dir else report_dir(out_root, data.run["experiment"], run_id)
+    out.mkdir(parents=True, exist_ok=True)
+    for pattern in OUTPUTS:
+        for old in out.glob(pattern):
+            old.unlink()
+    figs, jobs = _figures(data)
+    trace_figs, trace_jobs = _trace_figures(data)
+    draw_all(out, jobs + trace_jobs + analysis_jobs, svg)  # a forked helper draws some of them
     for ref in [*figs.values(), *trace_figs, *(b for b in analyses if isinstance(b, FigureRef))]:
         ref.svg = svg
     blocks = _blocks(data, tabs, figs, trace_figs, analyses)
