@@ -13,6 +13,7 @@ from evpipe.components.base import param
 @dataclass(frozen=True)
 class Controller:
     """PID on the speed error; its output is an acceleration demand scaled by the moving mass.
+    The continuous controller, integrated exactly over each step (`tracking_consts`).
 
     Positive demand is met by the motor up to its envelope; negative demand is met by
     regeneration up to the motor and battery limits and the rest by friction brakes.

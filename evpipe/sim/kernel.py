@@ -12,13 +12,13 @@ design, or one creeping towards its top speed at its drive envelope, in closed f
 recording traces.
 
 Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand (the
-step's mean, from the loop's exact step, `controller.tracking_step`), the drive
-envelope at the step's end speed (linearised along its secant, `envelope_at_end_nm`), the torque
-and force split, the speed update, then the electrical
-side at the step's mean speed, so that every energy flow is accounted for exactly
-(`step_flows_w`). A step at standstill with nothing demanded changes
-nothing; when every design of a group is in such a step on a zero reference, the group jumps to
-the step before the next non-zero reference sample (exact: the skipped steps would add zeros).
+step's mean, from the loop's exact step, `controller.tracking_step`), the drive envelope at the
+step's end speed where it falls steeply (linearised along its secant, `envelope_at_end_nm`) and
+at its mid speed where it is gentle, the torque and force split, the speed update, then the
+electrical side at the step's mean speed, so that every energy flow is accounted for exactly
+(`step_flows_w`). A step at standstill with nothing demanded changes nothing; when every design
+of a group is in such a step on a zero reference, the group jumps to the step before the next
+non-zero reference sample (exact: the skipped steps would add zeros).
 
 A design may also be taken on at a later step from a given state (a `START` row: the fast path
 hands over a design there, `fast.py`). Such designs run sorted by that step, in groups whose
