@@ -209,7 +209,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         aux = S[L.aux + l]
         voc = _lane_ocv(S, l, soc)
         err = err_ref - v
-        wm, drag_nm, f_res, t_env = _envelope(S, l, m, pc, gc, tabs, v, voc, tabled)
+        wm, drag_nm, f_res, t_env, t_grip = _envelope(S, l, m, pc, gc, tabs, v, voc, tabled)
         d_t, d_v = envelope_secant(t_env, S[L.t_env_prev + l], v, S[L.v_prev + l],
                                    S[L.secant_dt + l], S[L.secant_dv + l])
         h1, inv_h1 = dt * frac, inv_dt / frac  # a step, or a sub-step of `_substeps`
@@ -220,8 +220,8 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         # steep fall keeps the secant's backward Euler. The grip stays the start's: it bounds
         # the step's speed change against the road load the step applies.
         dv_mid = 0.5 * h1 * S[L.inv_m_eff + l] * (wheel_force_n(gc, t_drive - drag_nm) - f_res)
-        t_mid = min(_envelope(S, l, m, pc, gc, tabs, v + max(dv_mid, 0.0), voc, tabled)[3],
-                    _grip_nm(S, l, gc, f_res, drag_nm))
+        t_mid = min(_motor_drive_nm(S, l, m, pc, tabs, gc.k_g * (v + max(dv_mid, 0.0)), voc,
+                                    tabled), t_grip)
         gentle = fall_unseen(gc, t_mid - t_env, dv_mid, h1, S[L.inv_m_eff + l])  # (no branch)
         t_drive = t_mid if dv_mid > 0.0 and gentle else t_drive
         if full_demand:
@@ -403,27 +403,28 @@ def _substeps(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, steady_
 @njit(cache=True, error_model="numpy", inline="always")
 def _envelope(S, l, m, pc, gc, tabs, v, voc, tabled):
     """Lane l's drive envelope at speed v and OCV voc, the lower of the motor's and the grip's:
-    motor speed, viscous drag torque, road load and the envelope's torque."""
+    motor speed, viscous drag torque, road load, the envelope's torque and the grip's."""
     wm = gc.k_g * v
     drag_nm = S[L.b_visc + l] * wm
     f_res = road_load_n(v, S[L.f_static + l], S[L.aero_k + l])
-    t_env = min(drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
-                         tabled),
-                _grip_nm(S, l, gc, f_res, drag_nm))
-    return wm, drag_nm, f_res, t_env
+    t_grip = traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm)
+    return wm, drag_nm, f_res, min(_motor_drive_nm(S, l, m, pc, tabs, wm, voc, tabled), t_grip), \
+        t_grip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _grip_nm(S, l, gc, f_res, drag_nm):
-    """Lane l's motor torque at the grip limit against road load f_res [N.m]."""
-    return traction_nm(gc, S[L.m_eff + l], S[L.a_trac + l], f_res, drag_nm)
+def _motor_drive_nm(S, l, m, pc, tabs, wm, voc, tabled):
+    """Lane l's drive envelope at motor speed wm without the grip: the motor's limits and what
+    the pack delivers through the inverter beside the auxiliary load [N.m]."""
+    return drive_nm(m, pc, tabs, S[L.eta_inv + l], S[L.mod_max + l], wm, voc, S[L.aux + l],
+                    tabled)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _on_envelope(S, l, m, pc, gc, tabs, v, voc):
     """Lane l held at its drive envelope at speed v and OCV voc: motor torque, viscous drag
     torque, motor force at the wheels and road load."""
-    _, drag_nm, f_res, t_em = _envelope(S, l, m, pc, gc, tabs, v, voc, True)
+    _, drag_nm, f_res, t_em, _ = _envelope(S, l, m, pc, gc, tabs, v, voc, True)
     return t_em, drag_nm, wheel_force_n(gc, t_em - drag_nm), f_res
 
 
