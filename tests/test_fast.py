@@ -97,7 +97,8 @@ def test_designs_that_cannot_follow_are_detected():
     assert codes.tolist() == [0] + [fast.NEEDS_FORWARD] * 3
     # The last two bind in the first seconds: simulated forward from the start. The wmax-capped
     # car follows NEDC until its speed nears the cap, in the second ECE part.
-    assert start[2:, H.step].tolist() == [0.0, 0.0] and start[1, H.step] * 0.1 > 200.0
+    assert start[2:, H.step].tolist() == [0.0, 0.0]
+    assert start[1, H.step] * compose_cfg().sim.dt_s > 200.0
     forward = evpipe.simulate(compose_cfg("sim.path=forward"), designs.iloc[1:])
     quick = evpipe.simulate(compose_cfg("sim.path=fast"), designs.iloc[1:])
     nedc = [m.metrics[(m.metrics.scenario == "nedc")].set_index(["row", "metric"]).value

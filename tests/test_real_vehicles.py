@@ -95,7 +95,7 @@ def test_grip_limits_the_launch():
     """Power-limited without a torque limit, the Zoe launches at its grip limit, no faster."""
     tr = _run("scenario=[]", "performance=[acceleration]", "sim.trace_dt_s=0.1",
               traces=True).traces
-    accel = np.diff(tr.speed_kmh.to_numpy() / 3.6) / 0.1
+    accel = np.diff(tr.speed_kmh.to_numpy() / 3.6) / np.diff(tr.time_s.to_numpy())
     assert accel.max() == pytest.approx(4.109180345285524, rel=1e-6)
     grip_less = _run("scenario=[]", "performance=[acceleration]", "motor.torque_max_nm=600",
                      "vehicle.traction_accel_max_mps2=null").wide().iloc[0]

@@ -157,6 +157,8 @@ def test_the_closed_form_of_the_creep_agrees_with_stepping():
     for column, tol in ((O.v_max_reached_mps, 0.002 / 3.6), (O.p_terminal_peak_w, 10.0),
                         (O.soc_end, 1e-4)):
         np.testing.assert_allclose(closed[:, column], stepped[:, column], rtol=0, atol=tol)
+    # (the peak power comes in the acceleration before the creep, the same on both)
+    for column in (O.v_max_reached_mps, O.soc_end):
         assert (closed[:, column] != stepped[:, column]).any()
     np.testing.assert_allclose(closed[:, O.e_chemical_j], stepped[:, O.e_chemical_j], rtol=2e-3)
     terms = [OUTPUTS.index(name) for name in ENERGY_TERMS]
@@ -217,34 +219,56 @@ def test_the_pid_step_is_the_exponential_of_its_loop(kp, ki, kd, h):
 
 def test_a_car_that_follows_its_demand_drives_the_same_speed_at_any_step():
     """The PID integrated exactly over each step: the default car, which follows NEDC without
-    meeting an envelope, drives within 0.01 km/h of its speed at dt 0.01 s at dt 0.1 s (measured
-    0.0025 km/h); a PID sampled at each step's start lagged NEDC's ramps by 0.085 km/h more."""
+    meeting an envelope, drives within 0.02 km/h of its speed at dt 0.01 s at the default step
+    (measured 0.0025 km/h at dt 0.1 s); a PID sampled at each step's start lagged NEDC's ramps by
+    0.085 km/h more at dt 0.1 s."""
     speeds = [_run([DEFAULT], f"sim.dt_s={dt}", "sim.trace_dt_s=1.0", "sim.path=forward",
                    "performance=[]", traces=["nedc"]).traces.speed_kmh.to_numpy()
-              for dt in (0.1, 0.01)]
+              for dt in (compose_cfg().sim.dt_s, 0.01)]
     assert len(speeds[0]) == len(speeds[1]) == 1180
-    assert np.abs(speeds[0] - speeds[1]).max() < 0.01
+    assert np.abs(speeds[0] - speeds[1]).max() < 0.02
 
 
 def test_a_step_into_the_current_limit_draws_what_the_limit_allows():
     """At the corner from the torque limit into the pack's current limit, which no earlier step's
     secant has seen, a step takes the envelope at its mid speed: a 79s1p car's peak power in the
-    250 s test is within 0.1 kW of its dt-0.01 s value at dt 0.1 s (measured 0.03 kW; at the
-    start's full torque the step drew 0.69 kW more than the limit allows)."""
+    250 s test is within 0.1 kW of its dt-0.01 s value at the default step (measured 0.03 kW at
+    dt 0.1 s; at the start's full torque the step drew 0.69 kW more than the limit allows)."""
     tiny = {"ns": 79, "np": 1, "emf": 1.208, "rg": 10.63}
     peaks = [_metric(_run([tiny], f"sim.dt_s={dt}", "sim.path=forward",
                           "performance=[max_speed]"), "max_speed", "peak_power_kw")
-             for dt in (0.1, 0.01)]
+             for dt in (compose_cfg().sim.dt_s, 0.01)]
     assert abs(peaks[0] - peaks[1]) < 0.1
+
+
+@pytest.mark.parametrize("design, scenario, metric, tol", [
+    # The regen envelope at the braking step's mid speed: at its start speed this small pack
+    # regenerated less than the step could, 0.0015 off its end SoC at dt 0.2 s.
+    ({"ns": 13, "np": 2, "emf": 0.269, "rg": 8.106}, "udds", "soc_end", 1e-4),
+    # A step's peak power at its end speed: the step means of this car following UDDS peaked
+    # 0.74 kW below the converged peak at dt 0.2 s.
+    ({"ns": 74, "np": 6, "emf": 1.084, "rg": 5.239}, "udds", "peak_power_kw", 0.3),
+    # The step into the drive envelope in sub-steps: taken whole, 0.6 kW off at dt 0.2 s.
+    ({"ns": 68, "np": 10, "emf": 0.149, "rg": 5.779}, "max_speed", "peak_power_kw", 0.2),
+    # A step past the no-load speed in sub-steps even where the secant through the corner into
+    # the fall is steep: on that secant this car (no-load speed 3.9 km/h) reached 4.52 km/h.
+    ({"ns": 6, "np": 4, "emf": 1.523, "rg": 10.152}, "max_speed", "max_speed_kmh", 0.1),
+])
+def test_the_default_step_lands_where_a_fine_step_does(design, scenario, metric, tol):
+    """Each of the default step's first-order errors at dt 0.2 s, on a car it showed in
+    `benchmarks/accuracy.py`, against the converged forward path (dt 0.01 s)."""
+    cycle = "scenario=[udds]" if scenario == "udds" else "scenario=[nedc]"
+    values = [_metric(_run([design], cycle, f"sim.dt_s={dt}", "sim.path=forward"), scenario,
+                      metric) for dt in (compose_cfg().sim.dt_s, 0.01)]
+    assert abs(values[0] - values[1]) < tol, values
 
 
 def test_the_default_step_holds_the_accuracy_box_on_a_sample():
     """`benchmarks/accuracy.py` on a smaller sample: 60 designs, half from the Table 1 box and
     half near the feasible region, simulated with the default settings and with the converged
     reference (forward path, dt 0.01 s) over NEDC, WLTC 3b, UDDS and both tests; every status
-    the same, every metric within its tolerance but the top speed of `max_speed`: a car whose
-    voltage limit drops its torque to zero within a fraction of a km/h overshoots that fall on
-    its first arrival (Performance, Targets), here one of 59 by 0.12 km/h."""
+    the same, every metric within its tolerance (measured: worst 0.50x, the top speed of
+    `max_speed`)."""
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "accuracy.py"
     spec = importlib.util.spec_from_file_location("accuracy", path)
     accuracy = importlib.util.module_from_spec(spec)
@@ -254,9 +278,7 @@ def test_the_default_step_holds_the_accuracy_box_on_a_sample():
     tested = evpipe.simulate(accuracy.config(scenarios), table).wide()
     reference = evpipe.simulate(accuracy.config(scenarios, *accuracy.REFERENCE), table).wide()
     assert accuracy.status_agreement(tested, reference) == 1.0
-    rows = {row["metric"]: row for row in accuracy.compare(tested, reference)}
-    assert rows.pop("max_speed.max_speed_kmh")["worst_diff"] < 0.3
-    worst = max(rows.values(), key=lambda row: row["worst_ratio"])
+    worst = max(accuracy.compare(tested, reference), key=lambda row: row["worst_ratio"])
     assert worst["worst_ratio"] <= 1.0, worst
 
 
@@ -276,16 +298,16 @@ CLIFF = {"ns": 81, "np": 6, "emf": 1.601, "rg": 11.044}
 
 @pytest.fixture(scope="module")
 def cliff():
-    """The CLIFF car at the default step and at a tenth of it, over NEDC and the tests."""
-    return {dt: _run([CLIFF], f"sim.dt_s={dt}", f"sim.trace_dt_s={dt}", "sim.path=forward",
-                     traces=["max_speed"])
-            for dt in (0.1, 0.01)}
+    """The CLIFF car at the default step and at dt 0.01 s, over NEDC and the tests."""
+    return {name: _run([CLIFF], f"sim.dt_s={dt}", f"sim.trace_dt_s={dt}", "sim.path=forward",
+                       traces=["max_speed"])
+            for name, dt in (("coarse", compose_cfg().sim.dt_s), ("fine", 0.01))}
 
 
 def test_voltage_limit_holds_the_car_on_its_balance_of_forces(cliff):
     """The steep fall of the envelope is not jumped over: at the default step the car settles at
-    the same top speed, and draws the same peak power, as at a tenth of the step."""
-    coarse, fine = cliff[0.1], cliff[0.01]
+    the same top speed, and draws the same peak power, as at dt 0.01 s."""
+    coarse, fine = cliff["coarse"], cliff["fine"]
     for scenario, metric, tol in [("max_speed", "max_speed_kmh", 0.1),
                                   ("max_speed", "peak_power_kw", 0.5),
                                   ("nedc", "peak_power_kw", 0.5),
@@ -303,7 +325,7 @@ def test_voltage_limit_holds_the_car_on_its_balance_of_forces(cliff):
 
 
 def test_sub_steps_at_the_voltage_limit_keep_the_energy_balance(cliff):
-    e = cliff[0.1].energy.set_index("scenario")
+    e = cliff["coarse"].energy.set_index("scenario")
     losses = e[list(ENERGY_TERMS)].sum(axis=1) + e.ke_end_j - e.ke_start_j
     assert np.allclose(losses, e.e_chemical_j, rtol=1e-9)
 

@@ -249,7 +249,8 @@ def _simulate_one(p, ref, dt, nsub, grade, v0, full_demand, soc_pts, ocv_pts, ou
             if code:
                 break
         integ = integrated(integ, integ_end, saturated, v == 0.0, err, rise, dt)
-        # Step values: the peak is taken on step means, like the forward kernel's per-step power.
+        # Step values: the peak is that of the step's mean power (a sub-step's would show the
+        # phase currents' ripple).
         out[O.p_terminal_peak_w] = max(out[O.p_terminal_peak_w], sum_p / nsub)
         out[O.max_abs_error_mps] = max(out[O.max_abs_error_mps], abs(err))
         out[O.sum_sq_error] += err * err

@@ -65,7 +65,9 @@ from evpipe.sim.step import (
     loads_of,
     moving_masses,
     regen_limit_nm,
+    regen_speed_mps,
     step_flows_w,
+    step_peak_w,
     traction_limit_nm,
     traction_nm,
 )
@@ -195,7 +197,7 @@ FLOWS_AT = int(Q[FLOWS[0]])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _demand(S, T, F, nl, nv, nodes, b0, b1):
+def _demand(S, T, F, nl, nv, nodes, b0, b1, dt):
     """Demand torque of lanes 0..nv-1 at the block's steps b0..b1-1 (the vectorised loop over
     lanes), into T (a row per step); F flags the live lanes (0..nl-1) whose demand exceeds the
     block's drive bound or, braking, its regen bound. Returns how many are flagged."""
@@ -208,8 +210,11 @@ def _demand(S, T, F, nl, nv, nodes, b0, b1):
             v = n0 + w * n1
             gc = K._lane_gear(S, l)
             wm = gc.k_g * v
-            t_req = shaft_torque_nm(gc, S[Q.m_eff + l] * (n4 + w * n5)) + S[Q.b_visc + l] * wm
-            fade = regen_fade(v, S[Q.inv_fade + l])
+            f_dem = S[Q.m_eff + l] * (n4 + w * n5)
+            t_req = shaft_torque_nm(gc, f_dem) + S[Q.b_visc + l] * wm
+            v_rg = regen_speed_mps(v, f_dem, road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l]),
+                                   dt, S[Q.inv_m_eff + l])
+            fade = regen_fade(v_rg, S[Q.inv_fade + l])
             # (& and |, not `and` and `or`: no branches in the vector loop)
             exact = (l < nl) & ((t_req > S[Q.drive_lb + l])
                                 | ((t_req < 0.0) & (-t_req > S[Q.regen_lb + l] * fade)))
@@ -220,9 +225,10 @@ def _demand(S, T, F, nl, nv, nodes, b0, b1):
 
 
 @njit(cache=True, error_model="numpy")
-def _exact(S, l, p, kind, n0, n1, tabs, tables, inv_dw, t_q):
-    """The envelope check of lane l's demand t_q[l] against its motor-speed cell's bounds, then
-    the exact envelopes: True when the drive envelope binds; else the motor torque in t_q[l]."""
+def _exact(S, l, p, kind, n0, n1, a_cmd, dt, tabs, tables, inv_dw, t_q):
+    """The envelope check of lane l's demand t_q[l] (acceleration demand a_cmd) against its
+    motor-speed cell's bounds, then the exact envelopes: True when the drive envelope binds;
+    else the motor torque in t_q[l]."""
     w, voc = S[Q.w + l], S[Q.voc + l]
     v = n0 + w * n1
     gc = K._lane_gear(S, l)
@@ -236,9 +242,12 @@ def _exact(S, l, p, kind, n0, n1, tabs, tables, inv_dw, t_q):
                     traction_nm(gc, S[Q.m_eff + l], S[Q.a_trac + l], f_res, drag_nm))
         return t_req > t_max * (1.0 - DRIVE_MARGIN)
     if t_req < 0.0:
-        fade = regen_fade(v, S[Q.inv_fade + l])
-        if -t_req > tables[1, cell] * fade:
-            t_q[l] = max(t_req, -regen_limit_nm(p, kind, wm, voc, S[Q.soc + l], tabs) * fade)
+        f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
+        v_rg = regen_speed_mps(v, S[Q.m_eff + l] * a_cmd, f_res, dt, S[Q.inv_m_eff + l])
+        wm_rg = gc.k_g * v_rg
+        fade = regen_fade(v_rg, S[Q.inv_fade + l])
+        if -t_req > tables[1, min(int(wm_rg * inv_dw) + 1, NG)] * fade:
+            t_q[l] = max(t_req, -regen_limit_nm(p, kind, wm_rg, voc, S[Q.soc + l], tabs) * fade)
     return False
 
 
@@ -266,7 +275,9 @@ def _electric(S, T, nv, kind, dt, inv_dt, nodes, b0, b1, tabs, tabled):
                                  wm_mid, v, v_new, inv_dt, S[Q.m_eff + l], S[Q.roll_n + l],
                                  S[Q.grade_n + l], f_res)
             add_flows(S, FLOWS_AT + l, W, flows, dt)
-            S[Q.p_peak + l] = max(S[Q.p_peak + l], p_term)
+            p_step = step_peak_w(m, pc, tabs, S[Q.eta_inv + l], S[Q.inv_eta_inv + l], aux, t_em,
+                                 gc.k_g * v_new, voc, p_term, False, tabled)
+            S[Q.p_peak + l] = max(S[Q.p_peak + l], p_step)
 
 
 @njit(cache=True, error_model="numpy")
@@ -370,13 +381,14 @@ def _cycle_group(params, w, kind, dt, grade, v0, soc_pts, ocv_pts, ocv_k, nodes,
         # step: a lane handed over books the rest of the block, unused, and is dropped after.
         b1, nv = min(b0 + BLOCK, n_act), -(-nl // PAD) * PAD
         bound[:] = False
-        if _demand(S, T, F, nl, nv, nodes, b0, b1):
+        if _demand(S, T, F, nl, nv, nodes, b0, b1, dt):
             for q in range(b0, b1):
                 for l in range(nl):
                     d = who[l]
                     if F[q - b0, l] > 0.0 and not bound[l] and _exact(
-                            S, l, params[d], kind, nodes[0, q], nodes[1, q], tabs, tables[l],
-                            inv_dw[l], T[q - b0]):
+                            S, l, params[d], kind, nodes[0, q], nodes[1, q],
+                            nodes[4, q] + w[d] * nodes[5, q], dt, tabs, tables[l], inv_dw[l],
+                            T[q - b0]):
                         k = 1 if q - b0 >= HANDOVER_STEPS else 0
                         _hand_over(params[d], v0, nodes, w[d], act, state_a, state_b, snap_at[k],
                                    snap[l, k, 0], snap[l, k, 1], snap[l, k, 2:], start[d])

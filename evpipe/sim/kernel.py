@@ -8,15 +8,16 @@ W): one array with constant offsets is what lets LLVM prove the lanes independen
 step would divide by are stored as reciprocals. What cannot vectorise runs in short scalar
 loops, only when needed: moving a design to its next OCV table segment, advancing a settled
 design, or one creeping towards its top speed at its drive envelope, in closed form (fast path;
-`_creep`), sub-stepping a step that nears the drive envelope's zero speed (`_substeps`) and
-recording traces.
+`_creep`), sub-stepping a step that nears the drive envelope's zero speed or in which the
+controller saturates or leaves saturation (`_substeps`), and recording traces.
 
 Each step (its physics from `evpipe/sim/step.py` and the components): the PID demand (the
 step's mean, from the loop's exact step, `controller.tracking_step`), the drive envelope at the
 step's end speed where it falls steeply (linearised along its secant, `envelope_at_end_nm`) and
-at its mid speed where it is gentle, the torque and force split, the speed update, then the
-electrical side at the step's mean speed, so that every energy flow is accounted for exactly
-(`step_flows_w`). A step at standstill with nothing demanded changes nothing; when every design
+at its mid speed where it is gentle, the regen envelope at the braking step's mid speed, the
+torque and force split, the speed update, then the electrical side at the step's mean speed, so
+that every energy flow is accounted for exactly (`step_flows_w`), and the step's peak power
+(`step_peak_w`). A step at standstill with nothing demanded changes nothing; when every design
 of a group is in such a step on a zero reference, the group jumps to the step before the next
 non-zero reference sample (exact: the skipped steps would add zeros).
 
@@ -76,10 +77,12 @@ from evpipe.sim.step import (
     pack_of,
     reach_mps,
     regen_nm,
+    regen_speed_mps,
     speed_at_mps,
     split_torque_nm,
     state_failure,
     step_flows_w,
+    step_peak_w,
     terminal_speed_mps,
     time_at_s,
     traction_nm,
@@ -94,6 +97,7 @@ STEADY_ERR = 1e-7  # m/s: a tracking error this small leaves the PID integrator 
 SKIP_SOC = 0.002  # largest SoC change advanced in one closed-form step
 NEVER = 1 << 62  # steady_from that disables the closed-form advance
 SUBSTEPS = 16  # sub-steps of a step that nears the drive envelope's zero speed (a power of 2)
+SWITCH_SUBSTEPS = 4  # ... of a step in which the controller saturates or leaves saturation
 # A lane held at its drive envelope on the tail for STEADY_STEPS steps creeps towards its top
 # speed (or sits at a steep fall of the envelope in a cycle of steps): `_creep` advances it in
 # closed form by as many steps as keep the estimated error of its speed below CREEP_DV_MPS
@@ -111,19 +115,21 @@ W = 16  # designs per group
 # The per-lane variables of S: design constants (the gear's, motor's and pack's as their
 # namedtuples name them; reciprocals where the step divides), state, the accumulated flows
 # (contiguous, in FLOWS order) and tracking statistics, the step-crossing records of V10 and
-# t_0-100, and the last step (for traces).
+# t_0-100, the last step (for traces), the sub-step and closed-form flags and whether the
+# controller saturated in the last step.
 LANE_VARS = (
     GearConsts._fields + MotorConsts._fields[1:] + PackConsts._fields
     + ("m_eff", "inv_m_eff", "f_static", "roll_n", "grade_n", "aero_k", "eta_inv",
        "inv_eta_inv", "mod_max", "b_visc", "brake_max", "inv_fade", "ns", "aux", "a_trac")
-    + tuple("pid_" + f for f in TrackingConsts._fields)  # a step's, then a sub-step's
+    + tuple("pid_" + f for f in TrackingConsts._fields)  # a step's, then the two sub-steps'
     + tuple("pid_sub_" + f for f in TrackingConsts._fields)
+    + tuple("pid_sw_" + f for f in TrackingConsts._fields)
     + ("v", "soc", "integ", "calm", "live", "code", "step", "seg_lo", "seg_hi",
        "seg_slope", "seg_pt", "seg_ocv", "seg_j", "voc", "v_prev",
        "t_env_prev", "secant_dt", "secant_dv", "creep")
     + FLOWS + ("max_err", "sse", "n_err", "p_peak", "v_max_reached")
     + ("v10_at", "v10_v0", "v10_v1", "v10_h", "t100_at", "t100_v0", "t100_v1", "t100_h")
-    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did", "cliff", "jump")
+    + ("tr_v", "tr_current", "tr_p_term", "tr_t_em", "tr_wm", "did", "sub", "jump", "sat")
 )
 #: Offset of each lane variable in S (lane l of variable x at S[L.x + l]).
 L = layout("L", LANE_VARS, stride=W, module=__name__)
@@ -158,9 +164,11 @@ def _lane_pack(S, l):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _lane_tracking(S, l, sub):
-    """Lane l's `TrackingConsts` for a step, or a sub-step of `_substeps` (sub)."""
-    at = L.pid_sub_e_e - L.pid_e_e if sub else 0
+def _lane_tracking(S, l, frac):
+    """Lane l's `TrackingConsts` for a step (frac 1), or a sub-step of `_substeps` (frac
+    1 / SUBSTEPS or 1 / SWITCH_SUBSTEPS)."""
+    at = 0 if frac == 1.0 else (L.pid_sub_e_e - L.pid_e_e if frac * SUBSTEPS == 1.0
+                                else L.pid_sw_e_e - L.pid_e_e)
     return TrackingConsts(S[L.pid_e_e + at + l], S[L.pid_e_i + at + l], S[L.pid_e_u + at + l],
                           S[L.pid_i_e + at + l], S[L.pid_i_i + at + l], S[L.pid_i_u + at + l])
 
@@ -191,10 +199,10 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
     `chunks` is a constant in each caller below. Without it (the vectorised loop), a lane
     settled on the tail is deferred: not committed, left for the caller to advance in closed
     form one lane at a time (computed in every lane, the closed form would cost a third of
-    every step); so is a lane whose step nears the drive envelope's zero speed, for the
-    caller's sub-steps. `frac`: the share of a step this call advances (1, or a sub-step's).
-    `tabled`, also a constant, keeps the table lookups (efficiency map, battery efficiency
-    against C-rate) in the copies that need them only.
+    every step); so is a lane whose step nears the drive envelope's zero speed or switches the
+    controller's saturation, for the caller's sub-steps. `frac`: the share of a step this call
+    advances (1, or a sub-step's). `tabled`, also a constant, keeps the table lookups
+    (efficiency map, battery efficiency against C-rate) in the copies that need them only.
     """
     n_live = n_inert = n_off = 0
     for l in range(lo, hi):
@@ -233,12 +241,13 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         else:
             brake_max = S[L.brake_max + l]
             u = loop_input(rise, inv_h1, f_res, S[L.inv_m_eff + l], v)
-            a_cmd, integ_end = tracking_step(_lane_tracking(S, l, frac != 1.0), err, integ, u,
+            a_cmd, integ_end = tracking_step(_lane_tracking(S, l, frac), err, integ, u,
                                              inv_h1, brake_max)
             f_dem = S[L.m_eff + l] * a_cmd
             t_req = shaft_torque_nm(gc, f_dem) + drag_nm
-            t_regen = regen_nm(m, pc, tabs, inv_eta_inv, wm, voc, soc, aux, tabled) \
-                * regen_fade(v, S[L.inv_fade + l])
+            v_rg = regen_speed_mps(v, f_dem, f_res, h1, S[L.inv_m_eff + l])
+            t_regen = regen_nm(m, pc, tabs, inv_eta_inv, gc.k_g * v_rg, voc, soc, aux, tabled) \
+                * regen_fade(v_rg, S[L.inv_fade + l])
             t_em = split_torque_nm(t_req, t_drive, t_regen)
             pushing = drive_saturated(t_req, t_drive, err)
             saturated = pushing or braking_saturated(a_cmd, brake_max, err)
@@ -247,7 +256,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         f_motor = wheel_force_n(gc, t_em - drag_nm)
         v_new = speed_after_mps(v, h1, f_motor + f_fb - f_res, S[L.inv_m_eff + l])
         integ = integrated(integ, integ_end, saturated, v_new == 0.0, err, rise, h1)
-        wm_mid = gc.k_g * (0.5 * (v + v_new))
+        wm_mid, wm_end = gc.k_g * (0.5 * (v + v_new)), gc.k_g * v_new
         p_motor, p_term, eta_b, inv_eta_b, current = electric_draw(
             m, pc, tabs, eta_inv, inv_eta_inv, aux, t_em, wm_mid, voc, tabled)
         settled = frozen and -STEADY_DOWN_MPS2 * h1 <= v_new - v <= STEADY_UP_MPS2 * h1
@@ -274,11 +283,16 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         # Commit (or keep the state of a lane that is out, fails or is deferred now). Every
         # store is unconditional, a select of the new or the kept value. Deferred lanes are
         # left to the caller: settled ones for the closed-form advance, those nearing the
-        # drive envelope's zero speed for sub-steps.
-        cliff = (live and not chunks and fall_unseen(gc, d_t, d_v, h1, S[L.inv_m_eff + l])
-                 and past_zero_torque(m, gc.k_g * reach_mps(v, v_new),
-                                      S[L.mod_max + l] * voc * 0.5))
-        defer = live and (settled_tail or jump or cliff) and not chunks
+        # drive envelope's zero speed or switching the controller's saturation for sub-steps.
+        cliff = live and not chunks and past_zero_torque(m, gc.k_g * reach_mps(v, v_new),
+                                                         S[L.mod_max + l] * voc * 0.5)
+        # A step in which the controller saturates or leaves saturation changes its dynamics
+        # within the step (the car stops or starts following its demand, the integrator
+        # freezes or runs): it is sub-stepped too (SWITCH_SUBSTEPS), so that the switch falls
+        # near its moment.
+        switch = live and not chunks and not full_demand and saturated != (S[L.sat + l] > 0.0)
+        sub = cliff or switch
+        defer = live and (settled_tail or jump or sub) and not chunks
         ok = live and math.isfinite(current) and not defer
         soc_new = soc_after(soc, current, h, inv_cap) if ok else soc
         v_end = v_new if ok else v
@@ -288,7 +302,9 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
                              S[L.roll_n + l], S[L.grade_n + l], f_res)
         add_flows(S, FLOWS_AT + l, W, flows, h if ok else 0.0)
         p_peak, max_err = S[L.p_peak + l], S[L.max_err + l]
-        S[L.p_peak + l] = max(p_peak, p_term) if ok else p_peak
+        p_step = step_peak_w(m, pc, tabs, eta_inv, inv_eta_inv, aux, t_em, wm_end, voc, p_term,
+                             full_demand or pushing, tabled)
+        S[L.p_peak + l] = max(p_peak, p_step) if ok else p_peak
         S[L.max_err + l] = max(max_err, abs(err)) if ok else max_err
         n_steps = steps * frac if ok else 0.0  # in steps of dt
         S[L.sse + l] += err * err * n_steps
@@ -330,8 +346,9 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         done = not (ok or defer) or code != 0 or kl + n_steps >= n
         S[L.live + l] = 0.0 if done else 1.0
         S[L.did + l] = 1.0 if ok else 0.0
-        S[L.cliff + l] = 1.0 if cliff else 0.0
-        S[L.jump + l] = 1.0 if defer and jump and not cliff else 0.0
+        S[L.sub + l] = SUBSTEPS if cliff else (SWITCH_SUBSTEPS if switch else 0.0)
+        S[L.jump + l] = 1.0 if defer and jump and not sub else 0.0
+        S[L.sat + l] = (1.0 if saturated else 0.0) if ok else S[L.sat + l]
         n_live += not done
         n_off += defer or (ok and not S[L.seg_lo + l] <= soc_new < S[L.seg_hi + l])
         n_inert += not (ok or defer) or (v == 0.0 and v_new == 0.0 and t_em == 0.0 and err == 0.0
@@ -378,18 +395,19 @@ def _advance_one(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv_
 
 
 @njit(cache=True, error_model="numpy")
-def _substeps(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, steady_from, n, tabs,
-              soc_pts, ocv_pts, ocv_k):
-    """Lane l's step in SUBSTEPS equal sub-steps: a step on the drive envelope that nears its
-    zero speed resolves the fall there as a step of dt / SUBSTEPS would, on the reference
-    interpolated over the step (the trace keeps the step's start)."""
-    frac, inv_dt = 1.0 / SUBSTEPS, 1.0 / dt
+def _substeps(S, l, nsub, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, steady_from, n,
+              tabs, soc_pts, ocv_pts, ocv_k):
+    """Lane l's step in nsub equal sub-steps, on the reference interpolated over the step (the
+    trace keeps the step's start): a step on the drive envelope that nears its zero speed
+    (SUBSTEPS) resolves the fall there, and one in which the controller saturates or leaves
+    saturation (SWITCH_SUBSTEPS) its switch, as steps of dt / nsub would."""
+    frac, inv_dt = 1.0 / nsub, 1.0 / dt
     rise = (ref_next - ref_k) * frac
     _advance_one(S, l, kind, full_demand, k, ref_k, ref_k + rise, ref_tail, dt, inv_dt,
                  steady_from, n, tabs, frac)  # (a deferred lane is on its OCV segment)
     tr = (S[L.tr_v + l], S[L.tr_current + l], S[L.tr_p_term + l], S[L.tr_t_em + l],
           S[L.tr_wm + l])
-    for j in range(1, SUBSTEPS):
+    for j in range(1, nsub):
         if S[L.live + l] == 0.0:
             break
         if not S[L.seg_lo + l] <= S[L.soc + l] < S[L.seg_hi + l]:
@@ -527,7 +545,7 @@ def _creep(S, l, kind, n, dt, ref_tail, tabs):
     err_peak = ref_tail - v_peak
     t_env, drag_peak, _, _ = _on_envelope(S, l, m, pc, gc, tabs, v_peak, voc_t)
     f_res_peak = road_load_n(v_peak, S[L.f_static + l], S[L.aero_k + l])
-    a_cmd, _ = tracking_step(_lane_tracking(S, l, False), err_peak, S[L.integ + l],
+    a_cmd, _ = tracking_step(_lane_tracking(S, l, 1.0), err_peak, S[L.integ + l],
                              loop_input(0.0, 1.0 / dt, f_res_peak, S[L.inv_m_eff + l], v_peak),
                              1.0 / dt, S[L.brake_max + l])
     if not drive_saturated(shaft_torque_nm(gc, m_eff * a_cmd) + drag_peak, t_env, err_peak):
@@ -615,7 +633,8 @@ def _load(S, l, p, kind, grade, v0, dt, soc_pts, ocv_pts, ocv_k):
     S[L.mod_max + l], S[L.b_visc + l] = p[P.inverter_modulation_max], viscous_of(p, kind)
     S[L.aux + l], S[L.a_trac + l] = p[P.vehicle_aux_power_w], p[P.vehicle_traction_accel_max_mps2]
     kp, ki, kd = p[P.controller_kp_per_s], p[P.controller_ki_per_s2], p[P.controller_kd]
-    for at, h in ((0, dt), (L.pid_sub_e_e - L.pid_e_e, dt / SUBSTEPS)):
+    for at, h in ((0, dt), (L.pid_sub_e_e - L.pid_e_e, dt / SUBSTEPS),
+                  (L.pid_sw_e_e - L.pid_e_e, dt / SWITCH_SUBSTEPS)):
         tc = tracking_consts(kp, ki, kd, h)
         S[L.pid_e_e + at + l], S[L.pid_e_i + at + l], S[L.pid_e_u + at + l] = tc.e_e, tc.e_i, tc.e_u
         S[L.pid_i_e + at + l], S[L.pid_i_i + at + l], S[L.pid_i_u + at + l] = tc.i_e, tc.i_i, tc.i_u
@@ -722,9 +741,9 @@ def _group(params, kind, ref, nxt, dt, grade, v0, full_demand, soc_pts, ocv_pts,
                                                 tabled)
         if n_off:
             for l in range(nl):
-                if S[L.live + l] > 0.0 and S[L.cliff + l] > 0.0:  # deferred: nearing zero torque
-                    _substeps(S, l, kind, full_demand, k, ref_k, ref_next, ref_tail, dt,
-                              steady_from, n, tabs, soc_pts, ocv_pts, ocv_k)
+                if S[L.live + l] > 0.0 and S[L.sub + l] > 0.0:  # deferred: sub-stepped
+                    _substeps(S, l, int(S[L.sub + l]), kind, full_demand, k, ref_k, ref_next,
+                              ref_tail, dt, steady_from, n, tabs, soc_pts, ocv_pts, ocv_k)
                 elif S[L.live + l] > 0.0 and S[L.did + l] == 0.0:  # deferred: settled or creeping
                     if S[L.jump + l] > 0.0 and not _creep(S, l, kind, n, dt, ref_tail, tabs):
                         S[L.creep + l] = -CREEP_BACKOFF

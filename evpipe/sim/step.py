@@ -4,9 +4,11 @@ A parameter row (the `P` layout) becomes the components' constants (`motor_of`, 
 `gear_of`, `loads_of`, `moving_mass_of`); the drive and regen envelopes combine the motor's
 limits with what the pack delivers through the inverter beside the auxiliary load, and the
 grip limit bounds the drive; `split_torque_nm` shares a torque demand
-between the motor and the friction brakes; `step_flows_w` gives every energy flow of a step,
-which `add_flows` books. The forward kernel (`kernel.py`), the fast path (`fast.py`) and the
-three-phase motor (`abc.py`) call these, so a change here changes all three.
+between the motor and the friction brakes, a braking step taking the regen envelope at
+`regen_speed_mps`; `step_flows_w` gives every energy flow of a step, which `add_flows` books,
+and `step_peak_w` its peak terminal power. The forward kernel (`kernel.py`), the fast path
+(`fast.py`) and the three-phase motor (`abc.py`) call these, so a change here changes all
+three.
 """
 
 import math
@@ -95,12 +97,43 @@ def battery_efficiency(pc, tabs, p_term_w, tabled):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def terminal_power_w(p_motor, eta_inv, inv_eta_inv, aux_w):
+    """Terminal power of a motor-side power, through the inverter, the auxiliary load included
+    [W]."""
+    return battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux_w
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def step_peak_w(m, pc, tabs, eta_inv, inv_eta_inv, aux_w, t_em, wm_end, voc, p_term,
+                on_envelope, tabled):
+    """A step's peak terminal power [W]: the larger of its mean, p_term, and the power of its
+    torque at its end speed wm_end, where a car's power peaks as it gains speed (the mean lags
+    the peak by about half the step's rise), the motor's power limit and what the pack delivers
+    at OCV voc bounding it. On the drive envelope, whose torque the step takes at its mid speed
+    or its end speed, the mean."""
+    wm_p = min(wm_end, m.pmax / t_em) if t_em > 0.0 else wm_end
+    p_end = terminal_power_w(electrical_power_w(m, tabs, t_em, wm_p, tabled), eta_inv,
+                             inv_eta_inv, aux_w)
+    i_max = discharge_limit_a(pc, voc)
+    p_end = min(p_end, (voc - i_max * pc.r_pack) * i_max)
+    return p_term if on_envelope else max(p_term, p_end)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def regen_speed_mps(v, f_dem, f_res, h, inv_m_eff):
+    """The speed at which a braking step takes its regen envelope: its predicted mid speed, the
+    demanded force f_dem against the road load f_res (the envelope rises as the car slows, so
+    the start's would regenerate less than the step can, by about half its fall)."""
+    return max(v + 0.5 * h * inv_m_eff * min(f_dem - f_res, 0.0), 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def electric_draw(m, pc, tabs, eta_inv, inv_eta_inv, aux_w, t_em, wm, voc, tabled):
     """The electrical side of a motor torque t_em at motor speed wm and OCV voc: motor power,
     terminal power (with the auxiliary load), the battery's efficiency and its reciprocal, and
     the pack current [W, W, -, -, A]."""
     p_motor = electrical_power_w(m, tabs, t_em, wm, tabled)
-    p_term = battery_power_w(p_motor, eta_inv, inv_eta_inv) + aux_w
+    p_term = terminal_power_w(p_motor, eta_inv, inv_eta_inv, aux_w)
     eta_b, inv_eta_b = battery_efficiency(pc, tabs, p_term, tabled)
     return p_motor, p_term, eta_b, inv_eta_b, current_for_power_a(pc, p_term, voc, eta_b,
                                                                   inv_eta_b)
