@@ -253,11 +253,14 @@ def test_a_step_into_the_current_limit_draws_what_the_limit_allows():
     # A step past the no-load speed in sub-steps even where the secant through the corner into
     # the fall is steep: on that secant this car (no-load speed 3.9 km/h) reached 4.52 km/h.
     ({"ns": 6, "np": 4, "emf": 1.523, "rg": 10.152}, "max_speed", "max_speed_kmh", 0.1),
+    # The secant steepened to the speed taper's slope inside the taper: on the secant through
+    # the taper's start, this car's NEDC peak (at the taper) was 0.50 kW low at dt 0.2 s.
+    ({"ns": 79, "np": 4, "emf": 0.805, "rg": 7.249}, "nedc", "peak_power_kw", 0.2),
 ])
 def test_the_default_step_lands_where_a_fine_step_does(design, scenario, metric, tol):
     """Each of the default step's first-order errors at dt 0.2 s, on a car it showed in
     `benchmarks/accuracy.py`, against the converged forward path (dt 0.01 s)."""
-    cycle = "scenario=[udds]" if scenario == "udds" else "scenario=[nedc]"
+    cycle = f"scenario=[{scenario}]" if scenario in ("udds", "nedc") else "scenario=[nedc]"
     values = [_metric(_run([design], cycle, f"sim.dt_s={dt}", "sim.path=forward"), scenario,
                       metric) for dt in (compose_cfg().sim.dt_s, 0.01)]
     assert abs(values[0] - values[1]) < tol, values

@@ -83,6 +83,7 @@ from evpipe.sim.step import (
     state_failure,
     step_flows_w,
     step_peak_w,
+    taper_secant,
     terminal_speed_mps,
     time_at_s,
     traction_nm,
@@ -220,6 +221,7 @@ def _advance(S, lo, hi, kind, full_demand, k, ref_k, ref_next, ref_tail, dt, inv
         wm, drag_nm, f_res, t_env, t_grip = _envelope(S, l, m, pc, gc, tabs, v, voc, tabled)
         d_t, d_v = envelope_secant(t_env, S[L.t_env_prev + l], v, S[L.v_prev + l],
                                    S[L.secant_dt + l], S[L.secant_dv + l])
+        d_t, d_v = taper_secant(m, gc, t_env, wm, d_t, d_v)
         h1, inv_h1 = dt * frac, inv_dt / frac  # a step, or a sub-step of `_substeps`
         t_drive = envelope_at_end_nm(gc, t_env, d_t, d_v, drag_nm, f_res, h1, S[L.inv_m_eff + l])
         # On a gentle envelope (a power or current limit, or the corner into one from the torque

@@ -262,6 +262,18 @@ def envelope_secant(t_drive, t_drive_prev, v, v_prev, d_t_prev, d_v_prev):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def taper_secant(m, gc, t_env, wm, d_t, d_v):
+    """The envelope's secant (dT, dv), steepened to the speed taper's slope where the step starts
+    inside the taper (`speed_taper`) and the secant falls less steeply, as a secant through the
+    step that crossed the taper's start does: there the envelope is a slowly varying limit times
+    (wmax - wm) / band, so its slope along the car speed is -T k_g / (wmax - wm)."""
+    inside = m.wmax - 1.0 / m.inv_band < wm < m.wmax
+    slope = -t_env * gc.k_g / max(m.wmax - wm, 1e-9)
+    secant = d_t / d_v if d_v != 0.0 else 0.0
+    return (slope, 1.0) if inside and slope < secant else (d_t, d_v)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def envelope_at_end_nm(gc, t_drive, d_t, d_v, drag_nm, f_res, h, inv_m_eff):
     """Drive envelope at the end of a step of length h taken on it [N.m] (linearised backward
     Euler along the envelope's secant d_t / d_v, `envelope_secant`).

@@ -1,22 +1,22 @@
-# Calibrated by `python -m evpipe +experiment=paper_calibration` (run 20261218-183511-27837a): generated, do not edit.
+# Calibrated by `python -m evpipe +experiment=paper_calibration` (run 20261218-193147-e98daa): generated, do not edit.
 # Fitted (bounds):
 #   motor.torque_max_nm = 132.056 in [80, 250]
 #   motor.speed_max_rad_s = 725.77 in [500, 1000]
-#   cell.current_max_a = 46.9892 in [20, 120]
-#   motor.viscous_nm_s_per_rad = 0.0124211 in [0, 0.05]
+#   cell.current_max_a = 46.9891 in [20, 120]
+#   motor.viscous_nm_s_per_rad = 0.0124207 in [0, 0.05]
 # Residual table:
 # scenario      metric         design           target     value    tolerance    residual  within
 # ------------  -------------  -------------  --------  --------  -----------  ----------  --------
-# acceleration  v10_kmh        paper_optimum    60.04    60.04           1      0.0004986  True
-# acceleration  vmax_kmh       paper_optimum   119.6    119.6            1     -0.02915    True
+# acceleration  v10_kmh        paper_optimum    60.04    60.04           1      0.0005016  True
+# acceleration  vmax_kmh       paper_optimum   119.6    119.6            1     -0.02914    True
 # max_speed     peak_power_kw  paper_optimum    49       50.07           2.5    0.4271     True
-# max_speed     soc_end        paper_optimum     0.728    0.7216         0.01  -0.6353     True
+# max_speed     soc_end        paper_optimum     0.728    0.7216         0.01  -0.6352     True
 # max_speed     peak_power_kw  paper_default    64       62.58           3.2   -0.4438     True
 # max_speed     soc_end        paper_default     0.73     0.7382         0.01   0.8172     True
 kind: pmsm_foc
 power_max_w: 100000.0
-torque_max_nm: 132.055619
-speed_max_rad_s: 725.770332
+torque_max_nm: 132.055565
+speed_max_rad_s: 725.770347
 speed_taper_rad_s: 5.0
 emf_nm_per_a: 1.0
 resistance_ohm: 0.02
