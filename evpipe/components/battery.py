@@ -179,6 +179,14 @@ def discharge_limit_a(pc, voc_v):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def power_max_w(pc, voc_v):
+    """Largest terminal power the pack delivers at OCV voc_v: (Voc - I R) I at its discharge
+    limit (`discharge_limit_a`) [W]."""
+    i_dis = discharge_limit_a(pc, voc_v)
+    return (voc_v - i_dis * pc.r_pack) * i_dis
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def charge_limit_a(pc, voc_v, soc):
     """Largest charging current magnitude: per-cell limit and charge cut-off voltage; none from
     soc_max on."""

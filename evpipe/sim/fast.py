@@ -224,6 +224,12 @@ def _demand(S, T, F, nl, nv, nodes, b0, b1, dt):
     return n_exact
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _cell(wm, inv_dw):
+    """The motor-speed cell of the envelope bounds holding motor speed wm (`envelope_bounds`)."""
+    return min(int(wm * inv_dw) + 1, NG)
+
+
 @njit(cache=True, error_model="numpy")
 def _exact(S, l, p, kind, n0, n1, a_cmd, dt, tabs, tables, inv_dw, t_q):
     """The envelope check of lane l's demand t_q[l] (acceleration demand a_cmd) against its
@@ -235,18 +241,16 @@ def _exact(S, l, p, kind, n0, n1, a_cmd, dt, tabs, tables, inv_dw, t_q):
     wm = gc.k_g * v
     drag_nm = S[Q.b_visc + l] * wm
     t_req = t_q[l]
-    cell = min(int(wm * inv_dw) + 1, NG)
-    if t_req > tables[0, cell]:
-        f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
+    f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
+    if t_req > tables[0, _cell(wm, inv_dw)]:
         t_max = min(drive_limit_nm(p, kind, wm, voc, tabs),
                     traction_nm(gc, S[Q.m_eff + l], S[Q.a_trac + l], f_res, drag_nm))
         return t_req > t_max * (1.0 - DRIVE_MARGIN)
     if t_req < 0.0:
-        f_res = road_load_n(v, S[Q.f_static + l], S[Q.aero_k + l])
         v_rg = regen_speed_mps(v, S[Q.m_eff + l] * a_cmd, f_res, dt, S[Q.inv_m_eff + l])
         wm_rg = gc.k_g * v_rg
         fade = regen_fade(v_rg, S[Q.inv_fade + l])
-        if -t_req > tables[1, min(int(wm_rg * inv_dw) + 1, NG)] * fade:
+        if -t_req > tables[1, _cell(wm_rg, inv_dw)] * fade:
             t_q[l] = max(t_req, -regen_limit_nm(p, kind, wm_rg, voc, S[Q.soc + l], tabs) * fade)
     return False
 

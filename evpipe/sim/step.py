@@ -19,8 +19,8 @@ from numba import njit
 from evpipe.components.battery import (
     charge_limit_a,
     current_for_power_a,
-    discharge_limit_a,
     pack_consts,
+    power_max_w,
 )
 from evpipe.components.inverter import battery_power_w
 from evpipe.components.motor import (
@@ -114,8 +114,7 @@ def step_peak_w(m, pc, tabs, eta_inv, inv_eta_inv, aux_w, t_em, wm_end, voc, p_t
     wm_p = min(wm_end, m.pmax / t_em) if t_em > 0.0 else wm_end
     p_end = terminal_power_w(electrical_power_w(m, tabs, t_em, wm_p, tabled), eta_inv,
                              inv_eta_inv, aux_w)
-    i_max = discharge_limit_a(pc, voc)
-    p_end = min(p_end, (voc - i_max * pc.r_pack) * i_max)
+    p_end = min(p_end, power_max_w(pc, voc))
     return p_term if on_envelope else max(p_term, p_end)
 
 
@@ -179,8 +178,7 @@ def loads_of(p, grade):
 def drive_power_max_w(pc, eta_inv, voc, aux_w):
     """Largest motor-side power the pack delivers through the inverter at OCV voc, beside the
     auxiliary load aux_w [W]."""
-    i_dis = discharge_limit_a(pc, voc)
-    return eta_inv * max((voc - i_dis * pc.r_pack) * i_dis - aux_w, 0.0)
+    return eta_inv * max(power_max_w(pc, voc) - aux_w, 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
